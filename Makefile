@@ -1,0 +1,55 @@
+# obman-gen: every target sets itself up on a fresh machine (Python 3.11 venv in .venv).
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+CONFIG ?=
+SET    ?=
+JOBS   ?= 1
+SHARD  ?=
+CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,$(SET),--set $(s))
+
+APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
+            libglvnd0 libxext6 libxcb1 libxau6 libxdmcp6 libbsd0
+
+.PHONY: setup apt demo test assets hand sheets bench clean
+
+setup: $(STAMP)
+
+# bpy needs a few X/GL shared libraries; install only the missing ones, only as root on Debian.
+apt:
+	@missing=""; for p in $(APT_LIBS); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing:$$missing"; apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  else echo "warning: bpy needs these Debian packages:$$missing (run as root: apt-get install$$missing)"; fi; \
+	fi
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory apt
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; obman-gen needs Python 3.11 (bpy 5.0.1 has no other wheel)"; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test,fast]'
+	touch $(STAMP)
+
+demo: setup
+	$(CLI) demo
+
+test: setup
+	$(PY) -m pytest -q
+
+hand: setup
+	$(CLI) hand
+
+assets: setup
+	$(CLI) assets
+
+sheets: setup
+	$(CLI) sheets
+
+bench: setup
+	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf data/demo .pytest_cache

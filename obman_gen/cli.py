@@ -1,0 +1,145 @@
+"""The ``obman-gen`` command line: one entry point for every stage.
+
+    obman-gen [--config FILE] [--set section.key=value ...] COMMAND
+
+Commands: config, hand, assets, sheets, demo.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from obman_gen.config import Config, ConfigError, config_toml, load_config, write_resolved_config
+
+
+def _hand(cfg: Config, side: str | None = None):
+    from obman_gen.hand import load_hand_model
+
+    return load_hand_model(side or cfg.hand.side, mano_dir=cfg.paths.mano_dir or None,
+                           cache_dir=cfg.paths.cache_dir or None)
+
+
+def cmd_config(cfg: Config, args: argparse.Namespace) -> int:
+    sys.stdout.write(config_toml(cfg))
+    return 0
+
+
+def export_hand(cfg: Config, out_dir: Path) -> dict[str, Path]:
+    """Write the hand model files in use (both sides) in MANO format under ``out_dir``."""
+    from obman_gen.hand import save_mano_pkl
+
+    written = {}
+    for side in ("right", "left"):
+        model = _hand(cfg, side)
+        name = f"{'MANO' if model.source == 'mano' else 'EMBEDDED'}_{side.upper()}.pkl"
+        if model.source == "mano":
+            # Licensed files are referenced, not copied: record where they are.
+            (out_dir).mkdir(parents=True, exist_ok=True)
+            (out_dir / f"{name}.source.txt").write_text(f"{model.path}\nsha256 {model.sha256}\n")
+            written[side] = Path(model.path)
+        else:
+            save_mano_pkl(out_dir / name, model.to_mano_dict())
+            written[side] = out_dir / name
+    return written
+
+
+def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    out = Path(args.out or Path(cfg.paths.assets_dir) / "hand_model")
+    written = export_hand(cfg, out)
+    model = _hand(cfg)
+    print(f"hand: {model.source} ({', '.join(str(p) for p in written.values())}); "
+          f"{model.n_verts} vertices, {len(model.faces)} faces; {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def build_assets(cfg: Config, manifests_dir: Path, assets_dir: Path, per_category: int | None = None):
+    from obman_gen.objects.manifest import build_object_manifest
+
+    export_hand(cfg, assets_dir / "hand_model")
+    summary = build_object_manifest(
+        out_dir=manifests_dir,
+        mesh_dir=assets_dir / "objects",
+        base_seed=cfg.seed,
+        per_category=cfg.objects.per_category if per_category is None else per_category,
+        categories=tuple(cfg.objects.categories),
+        shapenet_root=cfg.paths.shapenet_root or None,
+        include_mug=cfg.objects.include_mug,
+        split_fractions=tuple(cfg.objects.split_fractions),
+        max_per_category=cfg.objects.max_per_category or None,
+    )
+    write_resolved_config(cfg, manifests_dir)
+    return summary
+
+
+def cmd_assets(cfg: Config, args: argparse.Namespace) -> int:
+    build_assets(cfg, Path(cfg.paths.manifests_dir), Path(cfg.paths.assets_dir))
+    return 0
+
+
+def write_sheets(cfg: Config, manifests_dir: Path, out_dir: Path, per_category: int = 4) -> list[Path]:
+    from obman_gen.objects.library import ObjectLibrary
+    from obman_gen.viz.sheets import hand_sheet, objects_sheet
+
+    paths = [hand_sheet(_hand(cfg), out_dir / "hand_sheet.png", seed=cfg.seed)]
+    lib = ObjectLibrary(manifests_dir / "objects.jsonl")
+    paths.append(objects_sheet(lib.records, lambda r: lib.load(r["id"]), out_dir / "objects_sheet.png", per_category))
+    return paths
+
+
+def cmd_sheets(cfg: Config, args: argparse.Namespace) -> int:
+    out = Path(args.out or cfg.paths.out_dir)
+    for p in write_sheets(cfg, Path(cfg.paths.manifests_dir), out):
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
+    """The main job on embedded defaults, small: hand, objects, contact sheets."""
+    t0 = time.perf_counter()
+    root = Path(args.out or cfg.demo.out_dir)
+    manifests = root / "manifests"
+    build_assets(cfg, manifests, root / "assets", per_category=cfg.demo.per_category)
+    for p in write_sheets(cfg, manifests, root, per_category=cfg.demo.per_category):
+        print(f"wrote {p}")
+    write_resolved_config(cfg, root)
+    print(f"demo: done in {time.perf_counter() - t0:.1f} s; outputs under {root}")
+    return 0
+
+
+COMMANDS = {
+    "config": (cmd_config, "print the resolved configuration as TOML"),
+    "hand": (cmd_hand, "build (embedded) or check (MANO) the hand model and write its files"),
+    "assets": (cmd_assets, "hand model files + the object manifest (manifests/objects.jsonl)"),
+    "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
+    "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="obman-gen", description="Synthetic hand-object datasets in the style of ObMan.")
+    p.add_argument("--config", help="TOML configuration file (every key optional)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config value, e.g. --set seed=3 --set paths.mano_dir=/data/mano")
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, (_, help_text) in COMMANDS.items():
+        sp = sub.add_parser(name, help=help_text)
+        if name in ("hand", "sheets", "demo"):
+            sp.add_argument("--out", help="output folder (default from the config)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = load_config(args.config, args.overrides)
+    except ConfigError as exc:
+        print(f"obman-gen: {exc}", file=sys.stderr)
+        return 2
+    return COMMANDS[args.command][0](cfg, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""Contact sheets that let a person judge the assets at a glance."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from obman_gen.atomic import atomic_path  # noqa: E402
+from obman_gen.hand.model import HandModel  # noqa: E402
+from obman_gen.hand.postures import POSTURE_NAMES, posture_pose  # noqa: E402
+from obman_gen.seeding import derive_rng  # noqa: E402
+from obman_gen.viz.mesh_view import MeshLayer, draw_meshes, view_rotation  # noqa: E402
+
+SKIN = (0.87, 0.68, 0.57)
+# Dorsal view (looking down at the back of the hand: the camera on +y) and a thumb-side view.
+HAND_VIEWS = {"dorsal": view_rotation(0, 90), "side": view_rotation(90, 10)}
+
+
+def _save(fig, path: str | os.PathLike) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def hand_sheet(model: HandModel, out_path: str | os.PathLike, seed: int = 0, n_random: int = 6) -> Path:
+    """Render the hand in named postures, random PCA postures and a few shapes, two views each."""
+    rng = derive_rng(seed, "hand_sheet")
+    entries: list[tuple[str, np.ndarray, np.ndarray]] = []
+    for name in POSTURE_NAMES:
+        entries.append((name, posture_pose(model, name), np.zeros((1, 10))))
+    std = model.hands_coeffs.std(0) if model.hands_coeffs is not None else np.ones(45)
+    for k in range(n_random):
+        coeffs = rng.normal(size=(1, 45)) * std
+        entries.append((f"PCA sample {k}", model.pca_to_pose(np.zeros((1, 3)), coeffs), np.zeros((1, 10))))
+    for b, s in ((0, 2.0), (0, -2.0), (1, 2.0), (3, 2.0)):
+        betas = np.zeros((1, 10))
+        betas[0, b] = s
+        entries.append((f"shape b{b}={s:+.0f}", posture_pose(model, "relaxed"), betas))
+    n_cols = 6
+    n_panels = 2 * len(entries)
+    n_rows = int(np.ceil(n_panels / n_cols))
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(2.0 * n_cols, 2.0 * n_rows))
+    axes = np.atleast_2d(axes)
+    extent = 0.6 * float(np.ptp(model.v_template, axis=0).max())
+    panel = 0
+    for title, pose, betas in entries:
+        out = model.forward(pose=pose, betas=betas)
+        for view, R in HAND_VIEWS.items():
+            ax = axes.flat[panel]
+            draw_meshes(ax, [MeshLayer(out.verts[0], model.faces, SKIN)], R, f"{title} ({view})",
+                        half_extent=extent)
+            panel += 1
+    for ax in axes.flat[panel:]:
+        ax.axis("off")
+    fig.suptitle(f"{model.source} {model.side} hand: {model.n_verts} verts, {len(model.faces)} faces", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, out_path)
+
+
+CATEGORY_COLORS = {
+    "bottle": (0.35, 0.6, 0.45), "bowl": (0.8, 0.75, 0.6), "can": (0.7, 0.72, 0.78), "jar": (0.75, 0.55, 0.35),
+    "knife": (0.6, 0.6, 0.65), "cellphone": (0.3, 0.32, 0.38), "camera": (0.35, 0.35, 0.35),
+    "remote_control": (0.45, 0.4, 0.5), "mug": (0.8, 0.4, 0.35),
+}
+
+
+def objects_sheet(records: list[dict], load_mesh, out_path: str | os.PathLike, per_category: int = 4) -> Path:
+    """A grid: one row per category, ``per_category`` instances each, at a common metric scale per row.
+
+    ``load_mesh(record) -> trimesh.Trimesh`` loads a manifest record's mesh.
+    """
+    by_cat: dict[str, list[dict]] = {}
+    for r in records:
+        by_cat.setdefault(r["category"], []).append(r)
+    cats = sorted(by_cat)
+    fig, axes = plt.subplots(len(cats), per_category, figsize=(1.9 * per_category, 1.9 * len(cats)), squeeze=False)
+    R = view_rotation(30, 25)
+    for row, cat in enumerate(cats):
+        recs = by_cat[cat][:per_category]
+        meshes = [load_mesh(r) for r in recs]
+        extent = 0.6 * max(float(np.ptp(m.vertices, axis=0).max()) for m in meshes)
+        for col in range(per_category):
+            ax = axes[row, col]
+            if col >= len(meshes):
+                ax.axis("off")
+                continue
+            m = meshes[col]
+            size_cm = 100 * float(np.ptp(m.vertices, axis=0).max())
+            draw_meshes(ax, [MeshLayer(np.asarray(m.vertices), np.asarray(m.faces), CATEGORY_COLORS.get(cat, (0.6,) * 3))],
+                        R, f"{cat} {recs[col]['id'].split('/')[-1]} ({size_cm:.0f} cm)", half_extent=extent)
+    fig.tight_layout()
+    return _save(fig, out_path)
