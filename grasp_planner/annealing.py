@@ -1,0 +1,156 @@
+"""Simulated annealing over wrist pose + eigengrasp amplitudes, many chains at once.
+
+GraspIt's schedule: T_k = T0 · exp(-C · k^(1/D)) with D the search dimension; a
+neighbour is drawn with steps that shrink as the temperature falls, and only
+collision-free neighbours are considered. GraspIt runs one chain for up to 70K
+steps (T0 = 1e6 in its energy units); here B chains run in lock-step (numpy
+batches), and C is chosen so the temperature falls from T0 to T_end over the run.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from grasp_planner.eigengrasp import EigengraspBasis
+from grasp_planner.energy import EnergyParams, collides, contact_energy
+from grasp_planner.object_field import ObjectField
+from grasp_planner.rigid_hand import RigidHand, local_rotations
+
+
+@dataclass
+class SearchState:
+    """Batch of hand states: wrist rotation (B,3) axis-angle, translation (B,3) metres
+    (MANO convention), eigengrasp amplitudes (B,k)."""
+
+    rotvec: np.ndarray
+    trans: np.ndarray
+    amp: np.ndarray
+
+    def take(self, idx: np.ndarray) -> "SearchState":
+        return SearchState(self.rotvec[idx].copy(), self.trans[idx].copy(), self.amp[idx].copy())
+
+    def __len__(self) -> int:
+        return len(self.rotvec)
+
+
+@dataclass
+class AnnealParams:
+    n_chains: int = 24
+    n_steps: int = 250
+    T0: float = 0.3
+    T_end: float = 0.003
+    sigma_trans: float = 0.008  # metres, at full temperature
+    sigma_rot: float = 0.12  # radians
+    sigma_amp: float = 0.35
+    amp_bound: float = 2.5
+    standoff: tuple[float, float] = (0.01, 0.04)
+    best_list: int = 20
+    distinct_trans: float = 0.01
+    distinct_rot: float = 0.25
+    energy: EnergyParams = field(default_factory=EnergyParams)
+
+
+def pose_hand(hand: RigidHand, basis: EigengraspBasis, s: SearchState, flex_delta: np.ndarray | None = None):
+    """Part transforms (R (B,16,3,3), P (B,16,3)) for a batch of states."""
+    local = local_rotations(hand.model, basis.posture(s.amp), flex_delta)
+    return hand.forward_kinematics(s.rotvec, s.trans, local)
+
+
+def palm_frame(hand: RigidHand) -> tuple[np.ndarray, np.ndarray]:
+    """Rest-frame palm centre (3,) and palmar normal (3,)."""
+    palm_vc = hand.virtual_contacts[hand.vc_part == 0]
+    centre = hand.rest_verts[palm_vc].mean(0) if len(palm_vc) else hand.rest_joints[[0, 4]].mean(0)
+    return centre, hand.pad_dirs[0]
+
+
+def initial_states(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.random.Generator,
+                   n: int, params: AnnealParams) -> SearchState:
+    """Palm facing a random surface point from a random direction, a random spin, a small standoff."""
+    centre, normal = palm_frame(hand)
+    dirs = rng.normal(size=(n, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    _, q, nq = fld.query(fld.center_mass + dirs * fld.max_radius * 1.5)
+    rots = []
+    for k in range(n):
+        align = Rotation.align_vectors([-nq[k]], [normal])[0]
+        spin = Rotation.from_rotvec(-nq[k] * rng.uniform(-np.pi, np.pi))
+        rots.append(spin * align)
+    R = Rotation.concatenate(rots)
+    standoff = rng.uniform(*params.standoff, size=(n, 1))
+    J0 = hand.rest_joints[0]
+    trans = q + nq * standoff - J0 - R.apply(centre - J0)
+    amp = rng.normal(scale=0.5, size=(n, basis.dim))
+    return SearchState(R.as_rotvec(), trans, np.clip(amp, -params.amp_bound, params.amp_bound))
+
+
+def _free(hand, fld, basis, s: SearchState, coll_ids) -> np.ndarray:
+    R, P = pose_hand(hand, basis, s)
+    return ~collides(hand, fld, R, P, vertex_ids=coll_ids)
+
+
+def anneal(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.random.Generator,
+           params: AnnealParams, coll_ids: np.ndarray | None = None) -> tuple[SearchState, np.ndarray]:
+    """Run the chains; return the best list (distinct states by energy) and their energies."""
+    s = initial_states(hand, fld, basis, rng, params.n_chains, params)
+    # Back off along the approach until each start is collision-free.
+    _, normal = palm_frame(hand)
+    for _ in range(8):
+        bad = ~_free(hand, fld, basis, s, coll_ids)
+        if not bad.any():
+            break
+        back = Rotation.from_rotvec(s.rotvec[bad]).apply(normal)
+        s.trans[bad] -= back * 0.01
+    R, P = pose_hand(hand, basis, s)
+    E, _ = contact_energy(hand, fld, R, P, params.energy)
+    D = 6 + basis.dim
+    C = np.log(params.T0 / params.T_end) / params.n_steps ** (1.0 / D)
+    hist_E, hist = [E.copy()], [s.take(np.arange(len(s)))]
+    for k in range(1, params.n_steps + 1):
+        T = params.T0 * np.exp(-C * k ** (1.0 / D))
+        scale = max(0.15, (T / params.T0) ** 0.3)
+        n = len(s)
+        dR = Rotation.from_rotvec(rng.normal(scale=params.sigma_rot * scale, size=(n, 3)))
+        prop = SearchState(
+            rotvec=(dR * Rotation.from_rotvec(s.rotvec)).as_rotvec(),
+            trans=s.trans + rng.normal(scale=params.sigma_trans * scale, size=(n, 3)),
+            amp=np.clip(s.amp + rng.normal(scale=params.sigma_amp * scale, size=s.amp.shape),
+                        -params.amp_bound, params.amp_bound),
+        )
+        # Rotate about the palm centre, not the wrist, so orientation moves keep contact.
+        centre, _ = palm_frame(hand)
+        J0 = hand.rest_joints[0]
+        old_c = Rotation.from_rotvec(s.rotvec).apply(centre - J0)
+        new_c = Rotation.from_rotvec(prop.rotvec).apply(centre - J0)
+        prop.trans += old_c - new_c
+        Rp, Pp = pose_hand(hand, basis, prop)
+        free = ~collides(hand, fld, Rp, Pp, vertex_ids=coll_ids)
+        Ep, _ = contact_energy(hand, fld, Rp, Pp, params.energy)
+        accept = free & ((Ep < E) | (rng.random(n) < np.exp(-(Ep - E) / T)))
+        s.rotvec[accept], s.trans[accept], s.amp[accept] = prop.rotvec[accept], prop.trans[accept], prop.amp[accept]
+        E = np.where(accept, Ep, E)
+        hist_E.append(E.copy())
+        hist.append(s.take(np.arange(n)))
+    all_E = np.concatenate(hist_E)
+    all_s = SearchState(*(np.concatenate([getattr(h, a) for h in hist]) for a in ("rotvec", "trans", "amp")))
+    keep = _distinct_best(all_s, all_E, params)
+    return all_s.take(keep), all_E[keep]
+
+
+def _distinct_best(s: SearchState, E: np.ndarray, params: AnnealParams) -> np.ndarray:
+    order = np.argsort(E, kind="stable")
+    chosen: list[int] = []
+    rots = Rotation.from_rotvec(s.rotvec)
+    for i in order:
+        ok = True
+        for j in chosen:
+            if (np.linalg.norm(s.trans[i] - s.trans[j]) < params.distinct_trans
+                    and (rots[i].inv() * rots[j]).magnitude() < params.distinct_rot):
+                ok = False
+                break
+        if ok:
+            chosen.append(int(i))
+            if len(chosen) >= params.best_list:
+                break
+    return np.asarray(chosen)

@@ -1,0 +1,125 @@
+"""Auto-grasp: close every flexion DOF toward its limit until its part touches the object.
+
+GraspIt's rule: when a link touches, the joints proximal to it (in its finger's
+chain, itself included) stop, while distal joints keep closing. A move that would
+push a part deeper than ``pen_tol`` into the object is undone and retried with
+half the step, so parts come to rest within ``touch_tol`` of the surface.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp_planner.eigengrasp import EigengraspBasis
+from grasp_planner.object_field import ObjectField
+from grasp_planner.rigid_hand import N_PARTS, RigidHand, local_rotations
+
+
+@dataclass
+class CloseParams:
+    step: float = 0.06  # radians per iteration at start
+    min_step: float = 0.004  # stop refining below this (~0.2 mm at a 5 cm lever)
+    touch_tol: float = 0.0015  # metres: a part this close counts as touching
+    pen_tol: float = 0.0005  # metres: deeper than this is interpenetration
+    max_iters: int = 120
+
+
+def finger_chains(hand: RigidHand) -> list[list[int]]:
+    """Joint ids of each finger from proximal to distal (joint j drives part j)."""
+    chains = []
+    for j in range(1, N_PARTS):
+        if hand.parents[j] == 0:
+            chain = [j]
+            while True:
+                kids = [c for c in range(1, N_PARTS) if hand.parents[c] == chain[-1]]
+                if not kids:
+                    break
+                chain.append(kids[0])
+            chains.append(chain)
+    return chains
+
+
+def flexion_room(hand: RigidHand, finger_pose: np.ndarray) -> np.ndarray:
+    """(B,15) radians each joint may still flex before its limit (posture flexion read by
+    projecting its axis-angle on the flexion axis)."""
+    axes = hand.model.joint_axes[1:, 0]
+    current = np.einsum("bjc,jc->bj", finger_pose.reshape(-1, 15, 3), axes)
+    return np.maximum(hand.model.joint_limits[1:, 0, 1] - current, 0.0)
+
+
+def part_distances(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B,16) min signed distance of each part's vertices to the object, and (B,16) count of
+    object points inside each part's hull."""
+    v = hand.pose_vertices(R, P)
+    sd = fld.signed_distance(v)
+    dmin = np.full((R.shape[0], N_PARTS), np.inf)
+    for j in range(N_PARTS):
+        dmin[:, j] = sd[:, hand.part_of_vertex == j].min(axis=1)
+    inside = hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005)
+    return dmin, inside
+
+
+def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rotvec: np.ndarray, trans: np.ndarray,
+                  amp: np.ndarray, params: CloseParams | None = None,
+                  finger_pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Close a batch of hands.
+
+    Args:
+        rotvec, trans: (B,3) wrist pose (fixed while closing). amp: (B,k) eigengrasp amplitudes,
+            or ``finger_pose`` (B,45) to start from directly.
+
+    Returns:
+        finger_pose (B,45) of the start posture, flex (B,15) closing angles added about each
+        joint's flexion axis, and part distances (B,16) at the end (metres, signed).
+    """
+    params = params or CloseParams()
+    pose = basis.posture(amp) if finger_pose is None else finger_pose
+    B = len(rotvec)
+    room = flexion_room(hand, pose)
+    flex = np.zeros((B, 15))
+    step = np.full((B, 15), params.step)
+    active = room > 1e-6
+    chains = finger_chains(hand)
+
+    def evaluate(f):
+        R, P = hand.forward_kinematics(rotvec, trans, local_rotations(hand.model, pose, f))
+        return part_distances(hand, fld, R, P)
+
+    dmin, inside = evaluate(flex)
+    for _ in range(params.max_iters):
+        if not active.any():
+            break
+        trial = np.where(active, np.minimum(flex + step, room), flex)
+        td, tin = evaluate(trial)
+        bad = (td < -params.pen_tol) | (tin > 0)  # (B,16) part would interpenetrate
+        for chain in chains:
+            jc = np.asarray(chain) - 1  # DOF columns
+            # A bad part blames the moving joints at or proximal to it in this finger.
+            bad_c = bad[:, chain]
+            blame = np.cumsum(bad_c[:, ::-1], axis=1)[:, ::-1] > 0  # joint i blamed if any part >= i is bad
+            moved = trial[:, jc] > flex[:, jc]
+            undo = blame & moved
+            keep = moved & ~undo
+            # Apply non-blamed moves; halve the step of blamed joints (or stop them).
+            cols = flex[:, jc]
+            cols[keep] = trial[:, jc][keep]
+            flex[:, jc] = cols
+            st = step[:, jc]
+            st[undo] *= 0.5
+            step[:, jc] = st
+            act = active[:, jc]
+            act[undo & (st < params.min_step)] = False
+            act[flex[:, jc] >= room[:, jc] - 1e-9] = False
+            active[:, jc] = act
+        dmin, inside = evaluate(flex)
+        touching = dmin < params.touch_tol
+        for chain in chains:
+            jc = np.asarray(chain) - 1
+            # A touching part stops its own joint and every joint proximal to it.
+            t = touching[:, chain]
+            stop = np.cumsum(t[:, ::-1], axis=1)[:, ::-1] > 0
+            act = active[:, jc]
+            act[stop] = False
+            active[:, jc] = act
+    return pose, flex, dmin

@@ -1,0 +1,60 @@
+"""GraspIt-style search energy: virtual contacts attracted to the object, switching to
+potential-quality epsilon once enough of them are close.
+
+Virtual contacts are vertices on the palmar pads of the hand parts (see
+:mod:`rigid_hand`). Contact energy per contact = distance to the surface / d0 +
+alignment (1 + pad·n: 0 when the pad faces the surface, 2 when it faces away),
+as GraspIt's ``CONTACT_ENERGY``. When at least ``min_close`` contacts are within
+``close_dist`` and facing the surface, the energy subtracts ``w_quality``·epsilon of
+those contacts (GraspIt's guided potential-quality energy).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from grasp_planner.object_field import ObjectField
+from grasp_planner.quality import epsilon_volume
+from grasp_planner.rigid_hand import RigidHand
+
+
+@dataclass
+class EnergyParams:
+    d0: float = 0.01  # metres per unit of distance energy
+    w_align: float = 0.5
+    close_dist: float = 0.005
+    min_close: int = 3
+    w_quality: float = 5.0
+    mu: float = 0.5
+    n_edges_search: int = 4  # coarser cones during search; full 8 for the final quality
+
+
+def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
+                   params: EnergyParams, with_quality: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """(B,) energies and (B,) number of close virtual contacts for posed hands (R,P)."""
+    pts = hand.pose_vertices(R, P, hand.virtual_contacts)  # (B,C,3)
+    pads = np.einsum("bcij,cj->bci", R[:, hand.vc_part], hand.pad_dirs[hand.vc_part])
+    sd, q, n = field.query(pts)
+    align = 1.0 + np.einsum("bci,bci->bc", pads, n)
+    d = np.abs(sd)
+    e = (d / params.d0 + params.w_align * align).mean(axis=1)
+    close = (d < params.close_dist) & (align < 0.7)
+    n_close = close.sum(axis=1)
+    if with_quality:
+        for b in np.flatnonzero(n_close >= params.min_close):
+            eps, _ = epsilon_volume(q[b, close[b]], n[b, close[b]], field.center_mass, field.max_radius,
+                                    params.mu, n_edges=params.n_edges_search)
+            if eps > 0:
+                e[b] -= params.w_quality * eps
+    return e, n_close
+
+
+def collides(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray, tol: float = 0.001,
+             vertex_ids: np.ndarray | None = None) -> np.ndarray:
+    """(B,) True where a hand vertex is deeper than ``tol`` inside the object or an object
+    surface point lies inside a part's hull (deeper than ``tol``)."""
+    v = hand.pose_vertices(R, P, vertex_ids)
+    deep = (field.signed_distance(v) < -tol).any(axis=1)
+    inside = hand.points_inside_parts(R, P, field.collision_points, margin=tol).sum(axis=1) > 0
+    return deep | inside

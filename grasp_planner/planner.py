@@ -1,0 +1,202 @@
+"""Plan grasps for one object: annealing search, auto-grasp executions, quality, ranking.
+
+The steps follow GraspIt's eigengrasp planner as ObMan used it (ikalevatykh/mano_grasp):
+a best list of distinct low-energy states from simulated annealing, each executed
+several ways (as found, fingers opened first, approached along the palm normal,
+both), closed with auto-grasp, then scored with the grasp-wrench-space epsilon and
+volume and ranked by G = γ_palm·√N_p·‖[ε, v]‖ (the paper's appendix).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from grasp_planner.annealing import AnnealParams, SearchState, anneal, palm_frame, pose_hand
+from grasp_planner.autograsp import CloseParams, close_fingers
+from grasp_planner.eigengrasp import EigengraspBasis
+from grasp_planner.energy import collides
+from grasp_planner.object_field import ObjectField
+from grasp_planner.physics import penetration_depth, simulation_displacement
+from grasp_planner.quality import epsilon_volume, grasp_score
+from grasp_planner.rigid_hand import N_PARTS, RigidHand, local_rotations
+from obman_gen.hand.model import HandModel
+
+EXECUTIONS = ("as_found", "opened", "approach", "approach_opened")
+
+
+@dataclass
+class PlannerParams:
+    anneal: AnnealParams = field(default_factory=AnnealParams)
+    close: CloseParams = field(default_factory=CloseParams)
+    n_eigengrasps: int = 6
+    mu: float = 0.5  # friction coefficient, skin on the object (GraspIt's table: 0.3-0.5)
+    n_edges: int = 8  # friction cone edges for the final quality
+    contact_tol: float = 0.002  # metres: a part this close is in contact
+    max_penetration: float = 0.002  # metres, exact check on the skinned hand mesh
+    keep: int = 2
+    distinct_rot: float = 0.5  # radians between kept grasps (else the second is a near-duplicate)
+    open_fraction: float = 0.3  # "opened" executions scale the posture toward flat
+    approach_dist: float = 0.05
+    simulate: bool = True
+    gravity: tuple[float, float, float] = (0.0, -9.81, 0.0)  # object frame: ShapeNet's up is +y
+    vhacd_cache_dir: str | None = None
+
+
+@dataclass
+class GraspCandidate:
+    rotvec: np.ndarray
+    trans: np.ndarray
+    finger_pose: np.ndarray  # (45,) MANO axis-angle including closing
+    execution: str
+    energy: float
+    epsilon: float = -1.0
+    volume: float = 0.0
+    parts_in_contact: list[int] = field(default_factory=list)
+    penetration: float = 0.0
+    squeezed: bool = False
+    score: float = 0.0
+    sim_displacement: float | None = None
+
+    @property
+    def palm_contact(self) -> bool:
+        return 0 in self.parts_in_contact
+
+    @property
+    def mano_pose(self) -> np.ndarray:
+        return np.concatenate([self.rotvec, self.finger_pose])
+
+
+def _approach(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, s: SearchState,
+              finger_pose: np.ndarray, max_dist: float) -> np.ndarray:
+    """Translate each hand along its palm normal as far as it goes without collision (bisection)."""
+    _, normal = palm_frame(hand)
+    n_world = Rotation.from_rotvec(s.rotvec).apply(normal)
+    lo, hi = np.zeros(len(s)), np.full(len(s), max_dist)
+    local = local_rotations(hand.model, finger_pose)
+    for _ in range(10):
+        mid = 0.5 * (lo + hi)
+        R, P = hand.forward_kinematics(s.rotvec, s.trans + n_world * mid[:, None], local)
+        hit = collides(hand, fld, R, P)
+        lo, hi = np.where(hit, lo, mid), np.where(hit, mid, hi)
+    return s.trans + n_world * lo[:, None]
+
+
+def _contacts(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarray, tol: float,
+              per_part: int = 4) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """Parts in contact and their contact points/normals on the object (one posed hand)."""
+    v = hand.pose_vertices(R[None], P[None])[0]
+    sd, q, n = fld.query(v)
+    parts, pts, nrm = [], [], []
+    for j in range(N_PARTS):
+        ids = np.flatnonzero((hand.part_of_vertex == j) & (sd < tol))
+        if len(ids) == 0:
+            continue
+        parts.append(j)
+        # Spread the contact patch: the closest vertex, then farthest-point picks.
+        chosen = [ids[np.argmin(sd[ids])]]
+        while len(chosen) < min(per_part, len(ids)):
+            d = np.min(np.linalg.norm(q[ids, None] - q[chosen][None], axis=2), axis=1)
+            chosen.append(ids[np.argmax(d)])
+        pts.append(q[chosen])
+        nrm.append(n[chosen])
+    if not pts:
+        return [], np.zeros((0, 3)), np.zeros((0, 3))
+    return parts, np.concatenate(pts), np.concatenate(nrm)
+
+
+def _squeezed(hand: RigidHand, R: np.ndarray, P: np.ndarray, margin: float = 0.001) -> bool:
+    """A finger squeezed through the hand: a middle/distal phalanx vertex inside the palm hull
+    or inside a non-adjacent part of the hand (closing with nothing to stop it)."""
+    v = hand.pose_vertices(R[None], P[None])[0]
+    parents = hand.parents
+    for j in range(1, N_PARTS):
+        if parents[j] == 0:
+            continue  # proximal phalanges meet the palm at the knuckle by construction
+        pts = v[hand.part_of_vertex == j]
+        inside = hand.points_inside_parts(R[None], P[None], pts, margin=margin)[0]
+        for k in np.flatnonzero(inside):
+            if k != j and k != parents[j] and parents[k] != j:
+                return True
+    return False
+
+
+def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generator,
+                params: PlannerParams | None = None) -> tuple[list[GraspCandidate], dict]:
+    """Plan grasps of one watertight object mesh (object frame, metres).
+
+    Returns the kept grasps (best first, at most ``params.keep``) and statistics.
+    """
+    params = params or PlannerParams()
+    t0 = time.perf_counter()
+    hand = RigidHand.from_model(model)
+    fld = ObjectField.build(mesh, seed=int(rng.integers(2**31)))
+    basis = EigengraspBasis.from_model(model, params.n_eigengrasps)
+    best, energies = anneal(hand, fld, basis, rng, params.anneal)
+    t_search = time.perf_counter() - t0
+
+    # Executions of every best-list state.
+    n = len(best)
+    posture = basis.posture(best.amp)
+    opened = params.open_fraction * posture
+    rot_l, trans_l, pose_l, exec_l, e_l = [], [], [], [], []
+    for name in EXECUTIONS:
+        fp = opened if "opened" in name else posture
+        tr = _approach(hand, fld, basis, best, fp, params.approach_dist) if name.startswith("approach") else best.trans
+        rot_l.append(best.rotvec)
+        trans_l.append(tr)
+        pose_l.append(fp)
+        exec_l += [name] * n
+        e_l.append(energies)
+    rotvec, trans, fpose = np.concatenate(rot_l), np.concatenate(trans_l), np.concatenate(pose_l)
+    start_pose, flex, dmin = close_fingers(hand, fld, basis, rotvec, trans, None, params.close, finger_pose=fpose)
+    local = local_rotations(model, start_pose, flex)
+    R, P = hand.forward_kinematics(rotvec, trans, local)
+    final_pose = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(-1, 45)
+    t_close = time.perf_counter() - t0 - t_search
+
+    cands: list[GraspCandidate] = []
+    for b in range(len(rotvec)):
+        c = GraspCandidate(rotvec=rotvec[b], trans=trans[b], finger_pose=final_pose[b], execution=exec_l[b],
+                           energy=float(np.concatenate(e_l)[b]))
+        parts, pts, nrm = _contacts(hand, fld, R[b], P[b], params.contact_tol)
+        c.parts_in_contact = parts
+        if len(parts) >= 2:
+            c.epsilon, c.volume = epsilon_volume(pts, nrm, fld.center_mass, fld.max_radius, params.mu, params.n_edges)
+        if c.epsilon > 0:
+            c.squeezed = _squeezed(hand, R[b], P[b])
+            c.score = float(grasp_score(c.epsilon, c.volume, c.palm_contact, len(parts)))
+        cands.append(c)
+
+    # Rank the force-closure grasps; the exact penetration check runs on the skinned mesh.
+    ranked = sorted((c for c in cands if c.epsilon > 0 and not c.squeezed), key=lambda c: -c.score)
+    kept: list[GraspCandidate] = []
+    n_pen_rejected = 0
+    for c in ranked:
+        if any((Rotation.from_rotvec(c.rotvec).inv() * Rotation.from_rotvec(k.rotvec)).magnitude()
+               < params.distinct_rot and np.linalg.norm(c.trans - k.trans) < 0.02 for k in kept):
+            continue
+        verts = model.forward(pose=c.mano_pose[None], trans=c.trans[None]).verts[0]
+        c.penetration = penetration_depth(verts, model.faces, mesh.vertices, mesh.faces)
+        if c.penetration > params.max_penetration:
+            n_pen_rejected += 1
+            continue
+        if params.simulate:
+            c.sim_displacement = simulation_displacement(
+                verts, model.faces, mesh.vertices, mesh.faces, gravity=params.gravity,
+                vhacd_cache_dir=params.vhacd_cache_dir)
+        kept.append(c)
+        if len(kept) >= params.keep:
+            break
+    stats = {
+        "n_best_list": n, "n_executions": len(cands),
+        "n_force_closure": int(sum(c.epsilon > 0 for c in cands)),
+        "n_squeezed": int(sum(c.squeezed for c in cands)),
+        "n_penetration_rejected": n_pen_rejected,
+        "t_search_s": round(t_search, 3), "t_close_s": round(t_close, 3),
+        "t_total_s": round(time.perf_counter() - t0, 3),
+    }
+    return kept, stats

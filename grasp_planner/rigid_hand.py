@@ -1,0 +1,167 @@
+"""The hand as 16 rigid parts (palm + 3 phalanges x 5 fingers) posed by forward kinematics.
+
+A vertex belongs to the part of its dominant skinning joint, so the parts follow
+the MANO kinematic tree exactly: posing a part is one rigid transform of its
+rest vertices. Each part also gets a closed collision mesh (the convex hull of
+its vertices) whose face planes give a vectorised inside test for object points.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from obman_gen.hand.lbs import rodrigues
+from obman_gen.hand.model import HandModel
+
+N_PARTS = 16
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+@dataclass
+class PartHull:
+    verts: np.ndarray  # (H,3) rest hull vertices
+    faces: np.ndarray  # (K,3) hull triangles, outward
+    planes: np.ndarray  # (K,4) unit normal + offset: n·x + d <= 0 inside
+
+
+@dataclass
+class RigidHand:
+    """A MANO-schema hand split into rigid parts, in its rest frame (metres)."""
+
+    model: HandModel
+    betas: np.ndarray  # (10,) the shape the hand is planned with
+    rest_verts: np.ndarray  # (V,3)
+    rest_joints: np.ndarray  # (16,3)
+    part_of_vertex: np.ndarray  # (V,) part id = dominant joint
+    hulls: list[PartHull]
+    pad_dirs: np.ndarray  # (16,3) palmar direction of each part at rest
+    virtual_contacts: np.ndarray  # (C,) vertex ids on the palmar surfaces
+    vc_part: np.ndarray  # (C,) their parts
+
+    @classmethod
+    def from_model(cls, model: HandModel, betas: np.ndarray | None = None) -> "RigidHand":
+        betas = np.zeros(10) if betas is None else np.asarray(betas, dtype=np.float64)
+        out = model.forward(pose=np.zeros((1, 48)), betas=betas[None])
+        verts, joints = out.verts[0], out.joints[0]
+        part = model.part_labels
+        hulls = []
+        for j in range(N_PARTS):
+            pv = verts[part == j]
+            if len(pv) < 4:
+                raise ValueError(f"hand part {model.joint_names[j]} has {len(pv)} vertices; cannot build its hull")
+            h = ConvexHull(pv)
+            hulls.append(PartHull(verts=pv[h.vertices], faces=h.simplices, planes=h.equations))
+        # Palmar direction: the side a part flexes toward (cross of flexion and twist axes);
+        # the palm uses the mean of the four MCP flexion pads.
+        axes = model.joint_axes
+        pad = np.zeros((N_PARTS, 3))
+        for j in range(1, N_PARTS):
+            pad[j] = _unit(np.cross(axes[j, 0], axes[j, 2]))
+        fingers_mcp = [model.joint_names.index(n) for n in ("index1", "middle1", "ring1", "pinky1")]
+        pad[0] = _unit(pad[fingers_mcp].mean(0))
+        vc, vc_part = _virtual_contacts(model, verts, part, pad)
+        return cls(model=model, betas=betas, rest_verts=verts, rest_joints=joints, part_of_vertex=part,
+                   hulls=hulls, pad_dirs=pad, virtual_contacts=vc, vc_part=vc_part)
+
+    @property
+    def parents(self) -> np.ndarray:
+        return self.model.parents
+
+    def forward_kinematics(self, global_rotvec: np.ndarray, trans: np.ndarray,
+                           local_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotation (B,16,3,3) and joint positions (B,16,3) of every part.
+
+        Args:
+            global_rotvec: (B,3) wrist rotation (axis-angle about the wrist joint).
+            trans: (B,3) translation, MANO's convention (added after rotating about the wrist).
+            local_rot: (B,15,3,3) rotation of joints 1..15 relative to their parent.
+        """
+        B = global_rotvec.shape[0]
+        J = self.rest_joints
+        R = np.empty((B, N_PARTS, 3, 3))
+        P = np.empty((B, N_PARTS, 3))
+        R[:, 0] = rodrigues(global_rotvec)
+        P[:, 0] = J[0] + trans
+        for j in range(1, N_PARTS):
+            p = self.parents[j]
+            R[:, j] = R[:, p] @ local_rot[:, j - 1]
+            P[:, j] = P[:, p] + np.einsum("bij,j->bi", R[:, p], J[j] - J[p])
+        return R, P
+
+    def pose_vertices(self, R: np.ndarray, P: np.ndarray, vertex_ids: np.ndarray | None = None) -> np.ndarray:
+        """Posed vertices (B,N,3) of the rigid parts for transforms from :meth:`forward_kinematics`."""
+        ids = np.arange(len(self.rest_verts)) if vertex_ids is None else vertex_ids
+        part = self.part_of_vertex[ids]
+        local = self.rest_verts[ids] - self.rest_joints[part]
+        return np.einsum("bnij,nj->bni", R[:, part], local) + P[:, part]
+
+    def points_inside_parts(self, R: np.ndarray, P: np.ndarray, points: np.ndarray, margin: float = 0.0,
+                            parts: list[int] | None = None) -> np.ndarray:
+        """(B,16) count of ``points`` (N,3) inside each posed part hull (shrunk by ``margin`` m)."""
+        B = R.shape[0]
+        counts = np.zeros((B, N_PARTS), dtype=np.int64)
+        for j in (range(N_PARTS) if parts is None else parts):
+            h = self.hulls[j]
+            # Bring the points into the part's rest frame instead of moving every plane.
+            local = np.einsum("bji,bnj->bni", R[:, j], points[None] - P[:, j, None]) + self.rest_joints[j]
+            s = np.einsum("bnk,mk->bnm", local, h.planes[:, :3]) + h.planes[:, 3]
+            counts[:, j] = (s.max(axis=2) < -margin).sum(axis=1)
+        return counts
+
+
+def _virtual_contacts(model: HandModel, verts: np.ndarray, part: np.ndarray,
+                      pad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex ids on the palmar pad of each part (GraspIt's virtual contacts).
+
+    Per phalanx: the vertex farthest along the pad direction near the part's middle
+    (a pad centre); the distal phalanges also get a point near the tip; the palm
+    gets a 2x2 grid over its palmar face.
+    """
+    import trimesh
+
+    normals = trimesh.Trimesh(verts, model.faces, process=False).vertex_normals
+    ids, parts = [], []
+    for j in range(1, N_PARTS):
+        vids = np.flatnonzero(part == j)
+        facing = vids[normals[vids] @ pad[j] > 0.5]
+        if len(facing) == 0:
+            facing = vids
+        axis = model.joint_axes[j, 2]
+        t = (verts[facing] - verts[vids].mean(0)) @ axis
+        # Middle of the pad: highest along pad direction among the central third.
+        central = facing[np.abs(t) <= np.percentile(np.abs(t), 40)]
+        ids.append(int(central[np.argmax(verts[central] @ pad[j])]))
+        parts.append(j)
+        if model.joint_names[j].endswith("3"):
+            distal = facing[t >= np.percentile(t, 75)]
+            ids.append(int(distal[np.argmax(verts[distal] @ pad[j])]))
+            parts.append(j)
+    palm = np.flatnonzero(part == 0)
+    facing = palm[normals[palm] @ pad[0] > 0.6]
+    if len(facing) >= 4:
+        c = verts[facing]
+        u = _unit(model.joint_axes[4, 2])  # along the middle finger
+        w = _unit(np.cross(pad[0], u))
+        cu, cw = (c - c.mean(0)) @ u, (c - c.mean(0)) @ w
+        for su in (-0.25, 0.25):
+            for sw in (-0.25, 0.25):
+                target = np.array([su * np.ptp(cu), sw * np.ptp(cw)])
+                k = np.argmin((cu - target[0]) ** 2 + (cw - target[1]) ** 2)
+                ids.append(int(facing[k]))
+                parts.append(0)
+    return np.asarray(ids), np.asarray(parts)
+
+
+def local_rotations(model: HandModel, finger_pose: np.ndarray, flex_delta: np.ndarray | None = None) -> np.ndarray:
+    """(B,15,3,3) joint rotations from (B,45) axis-angle, with optional extra flexion (B,15) radians
+    applied about each joint's flexion axis (after the posture, in the joint's frame)."""
+    B = finger_pose.shape[0]
+    R = rodrigues(finger_pose.reshape(B, 15, 3))
+    if flex_delta is not None:
+        R = R @ rodrigues(flex_delta[..., None] * model.joint_axes[1:, 0])
+    return R
