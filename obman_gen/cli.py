@@ -109,10 +109,42 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     return 0
 
 
+def _planner_params(cfg: Config):
+    from grasp_planner.planner import PlannerParams
+
+    g = cfg.grasps
+    p = PlannerParams(mu=g.mu, keep=g.keep, simulate=g.simulate, max_penetration=1e-3 * g.max_penetration_mm)
+    p.anneal.n_chains, p.anneal.n_steps = g.n_chains, g.n_steps
+    return p
+
+
+def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
+    from grasp_planner.run import plan_manifest
+
+    manifests = Path(cfg.paths.manifests_dir)
+    summary = plan_manifest(
+        manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
+        mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None,
+        split=args.split, category=args.category, limit=args.limit, jobs=args.jobs or cfg.grasps.jobs,
+        params=_planner_params(cfg), force=args.force,
+    )
+    write_resolved_config(cfg, manifests / "grasps")
+    return 0 if summary.failed < max(summary.objects, 1) else 1
+
+
+def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
+    from grasp_planner.zones_run import compute_contact_zones
+
+    compute_contact_zones(cfg, Path(cfg.paths.manifests_dir), Path(args.out) if args.out else None)
+    return 0
+
+
 COMMANDS = {
     "config": (cmd_config, "print the resolved configuration as TOML"),
     "hand": (cmd_hand, "build (embedded) or check (MANO) the hand model and write its files"),
     "assets": (cmd_assets, "hand model files + the object manifest (manifests/objects.jsonl)"),
+    "grasps": (cmd_grasps, "plan grasps for the objects of the manifest (manifests/grasps/)"),
+    "contact-zones": (cmd_contact_zones, "hand contact zones over the kept grasps (manifests/contact_zones.json)"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
@@ -126,8 +158,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     for name, (_, help_text) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_text)
-        if name in ("hand", "sheets", "demo"):
+        if name in ("hand", "sheets", "demo", "contact-zones"):
             sp.add_argument("--out", help="output folder (default from the config)")
+        if name == "grasps":
+            sp.add_argument("--jobs", type=int, default=0, help="worker processes (default grasps.jobs)")
+            sp.add_argument("--split", choices=("train", "val", "test"))
+            sp.add_argument("--category")
+            sp.add_argument("--limit", type=int, help="plan at most this many objects")
+            sp.add_argument("--force", action="store_true", help="re-plan objects that already have a grasp file")
     return p
 
 

@@ -56,6 +56,17 @@ class ObjectsConfig:
 
 
 @dataclass
+class GraspsConfig:
+    jobs: int = 1  # worker processes (one object per task)
+    n_chains: int = 24  # annealing chains run in lock-step
+    n_steps: int = 250  # annealing steps per chain
+    mu: float = 0.5  # friction coefficient for the grasp wrench space
+    keep: int = 2  # grasps kept per object (ObMan: 2)
+    max_penetration_mm: float = 2.0
+    simulate: bool = True  # pybullet displacement of kept grasps
+
+
+@dataclass
 class DemoConfig:
     out_dir: str = "data/demo"
     per_category: int = 4
@@ -67,6 +78,7 @@ class Config:
     paths: PathsConfig = field(default_factory=PathsConfig)
     hand: HandConfig = field(default_factory=HandConfig)
     objects: ObjectsConfig = field(default_factory=ObjectsConfig)
+    grasps: GraspsConfig = field(default_factory=GraspsConfig)
     demo: DemoConfig = field(default_factory=DemoConfig)
 
     def validate(self) -> None:

@@ -83,6 +83,25 @@ class ValidationReport:
 # ----------------------------------------------------------------------------- loading
 
 
+class _ModelFolderResolver(trimesh.resolvers.FilePathResolver):
+    """Resolves assets beside the mesh and one folder up.
+
+    ShapeNetCore.v2's ``models/model_normalized.mtl`` names its textures
+    ``../images/…``, which trimesh ≥ 4.x refuses by default (the textures would
+    be silently dropped); allow the model folder, nothing further.
+    """
+
+    def __init__(self, source: str):
+        super().__init__(source, allow_anywhere=True)
+        self._root = Path(self.parent).resolve().parent
+
+    def absolute(self, name: str) -> Path:
+        path = super().absolute(name)
+        if not path.is_relative_to(self._root):
+            raise ValueError(f"asset {name!r} lies outside the model folder {self._root}")
+        return path
+
+
 def load_mesh(path: str | os.PathLike) -> trimesh.Trimesh:
     """Read any mesh file trimesh understands as one triangle mesh.
 
@@ -99,7 +118,7 @@ def load_mesh(path: str | os.PathLike) -> trimesh.Trimesh:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # missing textures etc. are not fatal
-            mesh = trimesh.load(str(path), force="mesh", process=False)
+            mesh = trimesh.load(str(path), force="mesh", process=False, resolver=_ModelFolderResolver(str(path)))
     except Exception as exc:  # trimesh raises many types on bad input
         raise MeshLoadError(path, f"unreadable file ({type(exc).__name__}: {exc})") from exc
     if not isinstance(mesh, trimesh.Trimesh):
@@ -125,12 +144,12 @@ def _fatal_reason(vertices: np.ndarray, faces: np.ndarray, min_faces: int) -> st
     extent = float(np.ptp(used, axis=0).max())
     if extent <= 1e-9:
         return "zero extent (all vertices at one point)"
+    if len(faces) < min_faces:
+        return f"too few faces ({len(faces)} < {min_faces})"
     # Flat meshes (all vertices in one plane, any orientation) have no volume.
     sv = np.linalg.svd(used - used.mean(axis=0), compute_uv=False)
     if sv[-1] <= 1e-6 * sv[0]:
         return "zero extent along one direction (all vertices in a plane)"
-    if len(faces) < min_faces:
-        return f"too few faces ({len(faces)} < {min_faces})"
     return None
 
 
@@ -201,9 +220,13 @@ def _clean(mesh: trimesh.Trimesh, uv: _CornerUV, steps: list[str]) -> trimesh.Tr
     n_v = len(mesh.vertices)
     # Positions only: UV seams must not split a watertight surface (UVs live in `uv`).
     mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
-    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    # Merge within 1e-6 of the extent: exporters (ShapeNet's writes 6 decimals) leave
+    # near-coincident copies that would otherwise show up as cracks.
+    extent = float(np.ptp(mesh.vertices[np.unique(mesh.faces)], axis=0).max())
+    digits = max(0, int(np.floor(-np.log10(extent * 1e-6))))
+    mesh.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=digits)
     if len(mesh.vertices) < n_v:
-        steps.append(f"merged {n_v - len(mesh.vertices)} duplicate vertices")
+        steps.append(f"merged or removed {n_v - len(mesh.vertices)} duplicate/unused vertices")
     keep = mesh.nondegenerate_faces()
     if not keep.all():
         steps.append(f"removed {int((~keep).sum())} degenerate faces")
@@ -221,8 +244,9 @@ def _clean(mesh: trimesh.Trimesh, uv: _CornerUV, steps: list[str]) -> trimesh.Tr
 def _fill_small_holes(mesh: trimesh.Trimesh, uv: _CornerUV, max_loop_edges: int, max_loop_size: float) -> int:
     """Close simple boundary loops of ≤ ``max_loop_edges`` edges and diameter ≤ ``max_loop_size``.
 
-    Each loop gets a centroid vertex fanned to its edges; the new faces take the
-    reverse direction of each boundary half-edge, so winding stays consistent.
+    Loops of 3–4 edges are closed whatever their size. Each loop gets a
+    centroid vertex fanned to its edges; the new faces take the reverse
+    direction of each boundary half-edge, so winding stays consistent.
     Returns the number of holes filled. Modifies ``mesh`` in place.
     """
     faces = mesh.faces
@@ -249,7 +273,9 @@ def _fill_small_holes(mesh: trimesh.Trimesh, uv: _CornerUV, max_loop_edges: int,
         if len(loop) > max_loop_edges or (degree[labels == comp] != 2).any() or len(loop) < 3:
             continue
         pts = mesh.vertices[loop_verts]
-        if np.ptp(pts, axis=0).max() > max_loop_size:
+        # triangles and quads are always closed (as trimesh.repair.fill_holes does);
+        # larger loops only when small, so a bowl's rim is never capped
+        if len(loop) > 4 and np.ptp(pts, axis=0).max() > max_loop_size:
             continue
         centre = next_index
         next_index += 1
@@ -274,12 +300,14 @@ def _fill_small_holes(mesh: trimesh.Trimesh, uv: _CornerUV, max_loop_edges: int,
     return len(new_faces)
 
 
-def _fix_normals(mesh: trimesh.Trimesh, uv: _CornerUV) -> None:
-    """Consistent winding, outward normals; corner UVs follow face flips."""
+def _fix_normals(mesh: trimesh.Trimesh, uv: _CornerUV) -> int:
+    """Consistent winding, outward normals; corner UVs follow face flips. Returns faces flipped."""
     before = mesh.faces.copy()
     trimesh.repair.fix_normals(mesh, multibody=True)
-    if not np.array_equal(before, mesh.faces):
+    flipped = int((before != mesh.faces).any(axis=1).sum())
+    if flipped:
         uv.permute(before, mesh.faces)
+    return flipped
 
 
 def _keep_largest_body(mesh: trimesh.Trimesh, uv: _CornerUV) -> tuple[trimesh.Trimesh, int]:
@@ -289,9 +317,10 @@ def _keep_largest_body(mesh: trimesh.Trimesh, uv: _CornerUV) -> tuple[trimesh.Tr
     if n == 1:
         return mesh, 0
     size = np.zeros(n)
-    for b in range(n):
-        sub = trimesh.Trimesh(mesh.vertices, mesh.faces[labels == b], process=False)
-        size[b] = abs(sub.volume) if sub.is_watertight else sub.area * 1e-6
+    with np.errstate(invalid="ignore", divide="ignore"):  # zero-volume slivers
+        for b in range(n):
+            sub = trimesh.Trimesh(mesh.vertices, mesh.faces[labels == b], process=False)
+            size[b] = abs(sub.volume) if sub.is_watertight else sub.area * 1e-6
     keep = labels == int(np.argmax(size))
     mesh.update_faces(keep)
     uv.mask(keep)
@@ -302,21 +331,34 @@ def _keep_largest_body(mesh: trimesh.Trimesh, uv: _CornerUV) -> tuple[trimesh.Tr
 # ----------------------------------------------------------------------------- robust remesh
 
 
-def _decimate(mesh: trimesh.Trimesh, face_budget: int) -> trimesh.Trimesh:
-    """Quadric decimation to ≤ ``face_budget`` faces, only if the result stays a closed solid."""
-    if len(mesh.faces) <= face_budget:
-        return mesh
-    for target in (face_budget, int(face_budget * 0.9), int(face_budget * 0.75)):
+def _is_closed(mesh: trimesh.Trimesh) -> bool:
+    return bool(mesh.is_watertight and mesh.is_winding_consistent)
+
+
+def _decimate(mesh: trimesh.Trimesh, face_budget: int, max_rounds: int = 12) -> trimesh.Trimesh:
+    """Quadric decimation toward ≤ ``face_budget`` faces, keeping the mesh a closed solid.
+
+    One aggressive pass pinches thin walls (an open shell remeshed one voxel
+    thick) into non-manifold edges, so this takes gentle passes (aggression 2,
+    a third of the faces each) and keeps the last closed result. The budget is
+    best effort: if every further pass breaks the surface, the mesh may stay
+    above it.
+    """
+    current = mesh
+    for _ in range(max_rounds):
+        if len(current.faces) <= face_budget:
+            break
+        target = max(face_budget, len(current.faces) // 3)
         try:
-            low = mesh.simplify_quadric_decimation(face_count=target)
-        except Exception:  # fast-simplification missing or failing: keep the dense mesh
-            return mesh
-        low.merge_vertices()
+            low = current.simplify_quadric_decimation(face_count=target, aggression=2)
+        except Exception:  # fast-simplification missing or failing: keep what we have
+            break
         low.update_faces(low.nondegenerate_faces())
         low.remove_unreferenced_vertices()
-        if len(low.faces) <= face_budget and low.is_watertight and low.is_winding_consistent:
-            return low
-    return mesh
+        if not _is_closed(low) or len(low.faces) >= 0.98 * len(current.faces):
+            break
+        current = low
+    return current
 
 
 def _surface_voxels(triangles: np.ndarray, origin: np.ndarray, pitch: float, shape: tuple[int, int, int]) -> np.ndarray:
@@ -430,7 +472,10 @@ def repair_mesh(
             repair = "filled_holes"
     dropped = 0
     if out.is_watertight:
-        _fix_normals(out, uv)
+        flipped = _fix_normals(out, uv)
+        if flipped:
+            steps.append(f"flipped {flipped} faces (winding/normals)")
+            repair = "cleaned" if repair == "none" else repair
         if _bodies(out).max() > 0:
             union = _union_bodies(out)
             if union is not None:

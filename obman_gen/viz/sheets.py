@@ -97,3 +97,50 @@ def objects_sheet(records: list[dict], load_mesh, out_path: str | os.PathLike, p
                         R, f"{cat} {recs[col]['id'].split('/')[-1]} ({size_cm:.0f} cm)", half_extent=extent)
     fig.tight_layout()
     return _save(fig, out_path)
+
+
+OBJECT_BLUE = (0.35, 0.55, 0.85)
+
+
+def grasps_sheet(items: list[tuple[str, object, list[np.ndarray]]], hand_faces: np.ndarray,
+                 out_path: str | os.PathLike, n_cols: int = 8) -> Path:
+    """Each grasp from two views: items are (title, object mesh, [posed hand verts (V,3), ...])."""
+    panels = []
+    for title, mesh, hands in items:
+        for k, hv in enumerate(hands):
+            for view, R in (("a", view_rotation(35, 20)), ("b", view_rotation(215, -20))):
+                panels.append((f"{title} g{k} {view}", mesh, hv, R))
+    n_rows = max(1, int(np.ceil(len(panels) / n_cols)))
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(1.9 * n_cols, 1.9 * n_rows), squeeze=False)
+    for ax, (title, mesh, hv, R) in zip(axes.flat, panels):
+        layers = [MeshLayer(np.asarray(mesh.vertices), np.asarray(mesh.faces), OBJECT_BLUE),
+                  MeshLayer(hv, hand_faces, SKIN)]
+        draw_meshes(ax, layers, R, title)
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    fig.tight_layout()
+    return _save(fig, out_path)
+
+
+def contact_zones_sheet(model: HandModel, share: np.ndarray, zones: list[np.ndarray],
+                        out_path: str | os.PathLike) -> Path:
+    """The rest hand coloured by per-vertex contact share (left) and by zone (right), palm side."""
+    faces = model.faces
+    cmap = plt.get_cmap("inferno")
+    face_share = share[faces].mean(1)
+    zone_col = np.tile(np.array(SKIN), (model.n_verts, 1))
+    palette = plt.get_cmap("tab10")
+    for k, z in enumerate(zones):
+        zone_col[z] = palette(k % 10)[:3]
+    face_zone = zone_col[faces].mean(1)
+    fig, axes = plt.subplots(1, 4, figsize=(10, 2.8))
+    palm_view, back_view = view_rotation(0, -90), view_rotation(0, 90)
+    v = model.v_template
+    draw_meshes(axes[0], [MeshLayer(v, faces, cmap(np.clip(face_share / max(share.max(), 1e-9), 0, 1))[:, :3])],
+                palm_view, f"contact share (max {share.max():.2f}), palm")
+    draw_meshes(axes[1], [MeshLayer(v, faces, cmap(np.clip(face_share / max(share.max(), 1e-9), 0, 1))[:, :3])],
+                back_view, "contact share, back")
+    draw_meshes(axes[2], [MeshLayer(v, faces, face_zone)], palm_view, f"{len(zones)} zones > 8%, palm")
+    draw_meshes(axes[3], [MeshLayer(v, faces, face_zone)], back_view, "zones, back")
+    fig.tight_layout()
+    return _save(fig, out_path)

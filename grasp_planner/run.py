@@ -1,0 +1,172 @@
+"""Plan grasps for every object of a manifest: process pool, progress, resume, skip records."""
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, hand_record, read_grasp_file, write_grasp_file
+from grasp_planner.planner import GraspCandidate, PlannerParams, plan_object
+from obman_gen.atomic import write_text
+from obman_gen.hand.model import HandModel, load_hand_model
+from obman_gen.objects.library import ObjectLibrary
+from obman_gen.seeding import derive_rng, derive_seed
+
+
+@dataclass
+class GraspRunSummary:
+    objects: int
+    planned: int
+    resumed: int
+    failed: int
+    kept: int
+    objects_with_2: int
+    share_eps_positive: float
+    seconds: float
+
+    def __str__(self) -> str:
+        per = self.seconds / max(self.planned, 1)
+        return (f"grasps: {self.objects} objects ({self.planned} planned, {self.resumed} already done, "
+                f"{self.failed} failed); {self.kept} grasps kept, {self.objects_with_2} objects with 2; "
+                f"{100 * self.share_eps_positive:.0f}% of kept grasps with epsilon > 0; "
+                f"{per:.1f} s/object ({self.seconds:.0f} s wall)")
+
+
+def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, Any]:
+    _, pca = model.pose_to_pca(c.mano_pose[None], k=45)
+    names = model.joint_names
+    return {
+        "mano_pose": [float(x) for x in c.mano_pose],
+        "mano_trans": [float(x) for x in c.trans],
+        "pca_pose": [float(x) for x in pca[0]],
+        "epsilon": c.epsilon,
+        "volume": c.volume,
+        "quality": c.score,
+        "links_in_contact": [names[j] for j in c.parts_in_contact],
+        "palm_contact": c.palm_contact,
+        # N_p as upstream counts it: distinct hand parts in contact, palm included.
+        "n_phalanges": len(c.parts_in_contact),
+        "penetration_mm": 1e3 * c.penetration,
+        "sim_displacement_mm": None if c.sim_displacement is None else 1e3 * c.sim_displacement,
+        "execution": c.execution,
+        "energy": c.energy,
+        "seed": seed,
+    }
+
+
+# Worker-process state: the hand and library are loaded once per process.
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(side: str, mano_dir: str | None, cache_dir: str | None, manifest: str) -> None:
+    _WORKER["model"] = load_hand_model(side, mano_dir=mano_dir, cache_dir=cache_dir)
+    _WORKER["lib"] = ObjectLibrary(manifest)
+
+
+def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerParams) -> dict[str, Any]:
+    model: HandModel = _WORKER["model"]
+    lib: ObjectLibrary = _WORKER["lib"]
+    rec = lib.record(object_id)
+    seed = derive_seed(base_seed, "grasps", object_id)
+    t0 = time.perf_counter()
+    mesh = lib.load(object_id)
+    if not mesh.is_watertight:
+        raise ValueError(f"{rec['mesh']}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
+    kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
+    doc = {
+        "object_id": object_id, "object_cat": rec["category"], "object_scale": rec["scale"],
+        "object_mesh": {"path": rec["mesh"], "sha256": rec["mesh_sha256"]},
+        "hand": hand_record(model), "base_seed": base_seed, "seed": seed,
+        "planner": _params_dict(params), "stats": stats,
+        "grasps": [grasp_record(c, model, seed) for c in kept],
+    }
+    write_grasp_file(out_path, doc)
+    return {"object_id": object_id, "kept": len(kept), "eps_pos": sum(c.epsilon > 0 for c in kept),
+            "seconds": time.perf_counter() - t0}
+
+
+def _params_dict(params: PlannerParams) -> dict[str, Any]:
+    return json.loads(json.dumps(asdict(params), default=str))
+
+
+def _is_done(path: Path, model: HandModel, mesh_sha: str) -> bool:
+    try:
+        check_compatible(read_grasp_file(path), model, mesh_sha, path)
+        return True
+    except GraspFileError:
+        return False
+
+
+def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, base_seed: int, side: str = "right",
+                  mano_dir: str | None = None, cache_dir: str | None = None, split: str | None = None,
+                  category: str | None = None, ids: list[str] | None = None, limit: int | None = None,
+                  jobs: int = 1, params: PlannerParams | None = None, force: bool = False) -> GraspRunSummary:
+    """Plan every selected object; objects with a finished, compatible grasp file are skipped.
+
+    A failing object is recorded in ``<grasps_dir>/failed.jsonl`` with its error and the run goes on.
+    """
+    params = params or PlannerParams()
+    grasps_dir = Path(grasps_dir)
+    if params.vhacd_cache_dir is None:
+        params.vhacd_cache_dir = str(grasps_dir / ".vhacd_cache")
+    lib = ObjectLibrary(manifest)
+    model = load_hand_model(side, mano_dir=mano_dir, cache_dir=cache_dir)
+    todo_ids = ids or lib.ids(split=split, category=category)
+    if limit:
+        todo_ids = todo_ids[:limit]
+    t0 = time.perf_counter()
+    todo, resumed = [], 0
+    for oid in todo_ids:
+        path = grasp_path(grasps_dir, oid)
+        if not force and _is_done(path, model, lib.record(oid)["mesh_sha256"]):
+            resumed += 1
+        else:
+            todo.append(oid)
+    results, failures = [], []
+    init = (side, mano_dir, cache_dir, str(manifest))
+    bar = tqdm(total=len(todo), desc="grasps", unit="obj", disable=None)
+    if jobs <= 1:
+        _init_worker(*init)
+        for oid in todo:
+            try:
+                results.append(_plan_one(oid, base_seed, str(grasp_path(grasps_dir, oid)), params))
+            except Exception as exc:  # a broken object is recorded, the run goes on
+                failures.append({"object_id": oid, "error": f"{type(exc).__name__}: {exc}",
+                                 "traceback": traceback.format_exc(limit=3)})
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=init) as pool:
+            futs = {pool.submit(_plan_one, oid, base_seed, str(grasp_path(grasps_dir, oid)), params): oid for oid in todo}
+            for fut in as_completed(futs):
+                try:
+                    results.append(fut.result())
+                except Exception as exc:
+                    failures.append({"object_id": futs[fut], "error": f"{type(exc).__name__}: {exc}"})
+                bar.update(1)
+    bar.close()
+    if failures:
+        fail_path = grasps_dir / "failed.jsonl"
+        old = fail_path.read_text() if fail_path.is_file() else ""
+        write_text(fail_path, old + "".join(json.dumps(f) + "\n" for f in failures))
+    # Count over every selected object's file (resumed ones included).
+    kept = with2 = eps_pos = 0
+    for oid in todo_ids:
+        p = grasp_path(grasps_dir, oid)
+        if p.is_file():
+            g = read_grasp_file(p)["grasps"]
+            kept += len(g)
+            with2 += len(g) >= 2
+            eps_pos += sum(x["epsilon"] > 0 for x in g)
+    summary = GraspRunSummary(objects=len(todo_ids), planned=len(results), resumed=resumed, failed=len(failures),
+                              kept=kept, objects_with_2=with2, share_eps_positive=eps_pos / max(kept, 1),
+                              seconds=time.perf_counter() - t0)
+    print(summary)
+    return summary

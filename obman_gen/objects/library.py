@@ -1,0 +1,161 @@
+"""Read an object manifest (``objects.jsonl``) and load its meshes by object id.
+
+Manifest format (written by :mod:`obman_gen.objects.manifest`): JSON lines;
+the first line is a header ``{"_manifest": {...}}`` (format version, base seed,
+``mesh_dir``), every other line one object record. Record ``mesh`` paths are
+relative to ``mesh_dir``; ``mesh_dir`` is relative to the manifest's folder
+(or absolute), so a manifest and its meshes can move together.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import trimesh
+
+HEADER_KEY = "_manifest"
+
+
+class ManifestNotFoundError(FileNotFoundError):
+    """No objects.jsonl where one was expected."""
+
+
+def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Parse a Wavefront OBJ keeping OBJ's separate position and UV indices.
+
+    trimesh splits vertices at UV seams, which opens a watertight surface;
+    this keeps positions shared. Polygons are fan-triangulated.
+
+    Returns:
+        vertices (V,3) float64, faces (F,3) int64, vt (T,2) or None, ft (F,3) or None
+        (None unless every face has UV indices).
+    """
+    v, vt, f, ft = [], [], [], []
+    all_uv = True
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            if line.startswith("v "):
+                v.append(line.split()[1:4])
+            elif line.startswith("vt "):
+                vt.append(line.split()[1:3])
+            elif line.startswith("f "):
+                corners = [c.split("/") for c in line.split()[1:]]
+                pos = [int(c[0]) for c in corners]
+                uvs = [int(c[1]) if len(c) > 1 and c[1] else None for c in corners]
+                has_uv = all(u is not None for u in uvs)
+                all_uv &= has_uv
+                for k in range(1, len(pos) - 1):  # fan triangulation
+                    f.append((pos[0], pos[k], pos[k + 1]))
+                    ft.append((uvs[0], uvs[k], uvs[k + 1]) if has_uv else (0, 0, 0))
+    vertices = np.asarray(v, dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(f, dtype=np.int64).reshape(-1, 3)
+    faces = np.where(faces < 0, faces + len(vertices), faces - 1)  # OBJ: 1-based, negatives from the end
+    if not (all_uv and vt and len(faces)):
+        return vertices, faces, None, None
+    uv = np.asarray(vt, dtype=np.float64).reshape(-1, 2)
+    ft_arr = np.asarray(ft, dtype=np.int64).reshape(-1, 3)
+    ft_arr = np.where(ft_arr < 0, ft_arr + len(uv), ft_arr - 1)
+    return vertices, faces, uv, ft_arr
+
+
+def read_manifest(path: str | os.PathLike) -> tuple[dict, list[dict]]:
+    """(header, records) of an objects.jsonl. Raises :class:`ManifestNotFoundError` if missing."""
+    path = Path(path)
+    if not path.is_file():
+        raise ManifestNotFoundError(
+            f"object manifest {path} not found: run `obman-gen assets` (or `make assets`) to build it"
+        )
+    header: dict = {}
+    records: list[dict] = []
+    with open(path, "r", encoding="utf-8") as fh:
+        for lineno, line in enumerate(fh, 1):
+            if not line.strip():
+                continue
+            try:
+                item = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}:{lineno}: not valid JSON ({exc}); rebuild it with `obman-gen assets`") from exc
+            if HEADER_KEY in item:
+                header = item[HEADER_KEY]
+            else:
+                records.append(item)
+    return header, records
+
+
+class ObjectLibrary:
+    """The objects of one manifest.
+
+    Example::
+
+        lib = ObjectLibrary("manifests/objects.jsonl")
+        mesh = lib.load(lib.ids(split="train", category="bottle")[0])  # metres
+    """
+
+    def __init__(self, manifest_path: str | os.PathLike):
+        self.manifest_path = Path(manifest_path)
+        self.header, self.records = read_manifest(self.manifest_path)
+        mesh_dir = Path(self.header.get("mesh_dir", "."))
+        #: folder the records' ``mesh`` paths are relative to
+        self.mesh_dir = mesh_dir if mesh_dir.is_absolute() else (self.manifest_path.parent / mesh_dir)
+        self._by_id = {r["id"]: r for r in self.records}
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def __contains__(self, object_id: str) -> bool:
+        return object_id in self._by_id
+
+    def __iter__(self) -> Iterator[dict]:
+        return iter(self.records)
+
+    def ids(self, split: str | None = None, category: str | None = None, source: str | None = None) -> list[str]:
+        """Object ids (manifest order), optionally filtered by split, category and source."""
+        return [
+            r["id"]
+            for r in self.records
+            if (split is None or r["split"] == split)
+            and (category is None or r["category"] == category)
+            and (source is None or r["source"] == source)
+        ]
+
+    def record(self, object_id: str) -> dict:
+        try:
+            return self._by_id[object_id]
+        except KeyError:
+            raise KeyError(f"object {object_id!r} is not in {self.manifest_path} ({len(self)} objects)") from None
+
+    def mesh_path(self, object_id: str) -> Path:
+        p = Path(self.record(object_id)["mesh"])
+        return p if p.is_absolute() else self.mesh_dir / p
+
+    def load(self, object_id: str) -> trimesh.Trimesh:
+        """The object's watertight mesh in metres, as written by the manifest builder.
+
+        ``mesh.metadata`` holds ``id``, ``category`` and, when the mesh has UVs,
+        ``vt`` (T,2) and ``ft`` (F,3) (OBJ-style, separate from the vertices,
+        so the surface stays watertight), ``texture`` (absolute path or None) and,
+        for procedural objects, ``part_ids`` (F,) and ``part_names``.
+        """
+        rec = self.record(object_id)
+        path = self.mesh_path(object_id)
+        if not path.is_file():
+            raise FileNotFoundError(f"mesh {path} of object {object_id!r} is missing: re-run `obman-gen assets`")
+        vertices, faces, vt, ft = read_obj(path)
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        texture = rec.get("texture")
+        mesh.metadata = {
+            "id": object_id,
+            "category": rec["category"],
+            "source": rec["source"],
+            "texture": str(self.mesh_dir / texture) if texture else None,
+            "material_hint": rec.get("material_hint"),
+        }
+        if vt is not None:
+            mesh.metadata["vt"], mesh.metadata["ft"] = vt, ft
+        if rec.get("parts"):
+            mesh.metadata["part_ids"] = np.load(self.mesh_dir / rec["parts"], allow_pickle=False).astype(np.int64)
+            mesh.metadata["part_names"] = rec.get("part_names")
+        return mesh
