@@ -23,6 +23,8 @@ Units: everything in metres (the meshes' own units; the project uses metres).
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import trimesh
 from scipy.sparse import coo_matrix
@@ -35,6 +37,7 @@ __all__ = [
     "make_trimesh",
     "mesh_contains",
     "surface_distance",
+    "max_surface_distance",
     "signed_distance",
     "penetration_depth",
     "close_holes",
@@ -200,37 +203,61 @@ def _pair_distances(q, tris, pi, ti, best):
 def surface_distance(verts, faces, points) -> np.ndarray:
     """Exact unsigned distance (metres) from each point to the triangle surface.
 
-    The nearest vertex gives an upper bound ``u`` per point; only triangles whose
+    The nearest vertex or centroid gives an upper bound ``u`` per point; only triangles whose
     bounding sphere (centroid, max corner distance) comes within ``u`` are
     evaluated exactly. Triangles much larger than the typical one are always
     evaluated, so a mesh with a few huge faces does not widen every query.
     """
     v, f = as_mesh_arrays(verts, faces)
     q = _as_points(points)
-    n = len(q)
-    if n == 0:
+    if len(q) == 0:
         return np.zeros(0)
-    tris = v[f]  # (F,3,3)
-    cen = tris.mean(axis=1)
-    rad = np.linalg.norm(tris - cen[:, None, :], axis=2).max(axis=1)
-    used = np.unique(f)
-    ub, _ = cKDTree(v[used]).query(q)
-    best = ub.astype(np.float64).copy()
+    geo = _TriangleSet(v, f)
+    return geo.distances(q, geo.upper_bounds(q))
 
-    big_thr = 4.0 * float(np.median(rad)) + 1e-12
-    big = np.flatnonzero(rad > big_thr)
-    small = np.flatnonzero(rad <= big_thr)
+
+class _TriangleSet:
+    """Per-triangle data for distance queries (corners, centroids, bounding radii, k-d trees)."""
+
+    def __init__(self, v: np.ndarray, f: np.ndarray):
+        self.tris = v[f]  # (F,3,3)
+        self.cen = self.tris.mean(axis=1)
+        self.rad = np.linalg.norm(self.tris - self.cen[:, None, :], axis=2).max(axis=1)
+        self.vtree = cKDTree(v[np.unique(f)])
+        self.ctree = cKDTree(self.cen)
+        self.big_thr = 4.0 * float(np.median(self.rad)) + 1e-12
+        self.big = np.flatnonzero(self.rad > self.big_thr)
+        self.small = np.flatnonzero(self.rad <= self.big_thr)
+        self.stree = cKDTree(self.cen[self.small]) if len(self.small) else None
+
+    def upper_bounds(self, q: np.ndarray) -> np.ndarray:
+        """Distance to the nearest vertex or centroid: an upper bound on the surface distance."""
+        dv, _ = self.vtree.query(q)
+        dc, _ = self.ctree.query(q)
+        return np.minimum(dv, dc).astype(np.float64)
+
+    def distances(self, q: np.ndarray, ub: np.ndarray) -> np.ndarray:
+        return _exact_distances(self, q, ub)
+
+
+def _exact_distances(geo: "_TriangleSet", q: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """Exact distances given upper bounds ``ub`` (a triangle farther than ``ub`` cannot win)."""
+    n = len(q)
+    tris, cen, rad = geo.tris, geo.cen, geo.rad
+    best = ub.copy()
+    big_thr = geo.big_thr
+    big, small = geo.big, geo.small
     if len(big):
         pi = np.repeat(np.arange(n), len(big))
         ti = np.tile(big, n)
         _pair_distances(q, tris, pi, ti, best)
     if len(small):
-        tree = cKDTree(cen[small])
-        lists = tree.query_ball_point(q, r=best + big_thr)
+        lists = geo.stree.query_ball_point(q, r=best + big_thr)
         lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=n)
-        if lens.sum():
+        total = int(lens.sum())
+        if total:
             pi = np.repeat(np.arange(n), lens)
-            ti = small[np.concatenate([np.asarray(x, dtype=np.int64) for x in lists if len(x)])]
+            ti = small[np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=total)]
             # exact bounding-sphere prune
             keep = np.linalg.norm(q[pi] - cen[ti], axis=1) - rad[ti] <= best[pi]
             _pair_distances(q, tris, pi[keep], ti[keep], best)
@@ -263,7 +290,30 @@ def penetration_depth(hand_verts, hand_faces, obj_verts, obj_faces) -> float:
     inside = _mesh_contains_trimesh(make_trimesh(ov, of), hv)
     if not inside.any():
         return 0.0
-    return float(surface_distance(ov, of, hv[inside]).max())
+    return max_surface_distance(ov, of, hv[inside])
+
+
+def max_surface_distance(verts, faces, points, batch: int = 16) -> float:
+    """``surface_distance(verts, faces, points).max()`` without evaluating every point exactly.
+
+    Points are taken in decreasing order of their upper bound (nearest vertex or
+    centroid); once the next upper bound is no larger than the best exact
+    distance found so far, no remaining point can exceed it.
+    """
+    v, f = as_mesh_arrays(verts, faces)
+    q = _as_points(points)
+    if len(q) == 0:
+        return 0.0
+    geo = _TriangleSet(v, f)
+    ub = geo.upper_bounds(q)
+    order = np.argsort(-ub, kind="stable")
+    best = 0.0
+    for s in range(0, len(order), batch):
+        idx = order[s : s + batch]
+        if ub[idx[0]] <= best:
+            break
+        best = max(best, float(geo.distances(q[idx], ub[idx]).max()))
+    return best
 
 
 # ---------------------------------------------------------------------------

@@ -11,7 +11,7 @@ All lengths in metres (meshes as ``(V,3)`` float vertices and ``(F,3)`` int face
   by the object's centre of mass (``grasp_planner.simulation``).
 
 Helpers the grasp planner may reuse: :func:`mesh_contains` (ray-parity vote),
-:func:`surface_distance`, :func:`signed_distance` (positive inside, like
+:func:`surface_distance`, :func:`max_surface_distance`, :func:`signed_distance` (positive inside, like
 trimesh), :func:`close_holes` (cap MANO's wrist opening), :func:`object_voxel_grid`.
 The paper reports mm, cm^3 and mm: multiply by 1e3, 1e6, 1e3.
 """
@@ -20,6 +20,7 @@ from __future__ import annotations
 from grasp_planner.intersection import intersection_volume, object_voxel_grid
 from grasp_planner.penetration import (
     close_holes,
+    max_surface_distance,
     mesh_contains,
     penetration_depth,
     signed_distance,
@@ -33,6 +34,7 @@ __all__ = [
     "simulation_displacement",
     "mesh_contains",
     "surface_distance",
+    "max_surface_distance",
     "signed_distance",
     "close_holes",
     "object_voxel_grid",

@@ -12,9 +12,9 @@ the caller passes e.g. ``(0, 9.81, 0)``); the world is stepped ``steps`` (35)
 times of ``timestep`` (1/240 s) with ``solver_iterations`` (150) solver
 iterations. The result is the distance (metres) between the object's centre
 of mass before and after; a well-supported grasp gives ~0, an unsupported
-object falls about ``g * dt^2 * n(n+1)/2`` (0.107 m for the defaults; Bullet's
-semi-implicit Euler and its default linear damping of 0.04 give 0.1070 m
-rather than the continuous 1/2 g t^2 = 0.1043 m).
+object falls ``g dt^2 n(n+1)/2`` = 0.1073 m with Bullet's semi-implicit Euler
+(0.1070 m after its default linear damping of 0.04; the continuous
+1/2 g t^2 is 0.1043 m).
 
 Details of this implementation:
 
@@ -26,6 +26,14 @@ Details of this implementation:
   mass properties) when it is a closed volume, the inertia passed to Bullet as
   principal moments and axes; otherwise the vertex mean and Bullet's own
   (bounding-box) inertia.
+* Convex objects (volume within ``convex_tolerance`` = 0.5 % of the convex
+  hull's: boxes, cans, phones) use their exact convex hull -- V-HACD would
+  only add its voxel error (hulls inflated by about half a voxel, ~0.5 mm at
+  the default resolution for a 6 cm object) and its run time.
+* Bullet keeps its default collision margins (1 mm on the object's convex
+  pieces, 0 on the hand's triangle mesh), as in ObMan's setup, so an object
+  whose surface touches the hand exactly is pushed out by ~1 mm: a floor of
+  about a millimetre on the displacement of a perfect grasp.
 * V-HACD runs in-process (``pybullet.vhacd``: write the centred object to a
   temporary OBJ, decompose it to another, load that as the collision shape; its
   console chatter is sent to a log file and stdout is silenced meanwhile).
@@ -46,6 +54,7 @@ import hashlib
 import os
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +87,7 @@ DEFAULT_VHACD_PARAMS: dict[str, float | int] = {
 }
 
 _CACHE_VERSION = "obman-gen-vhacd-v1"
+_STDOUT_LOCK = threading.Lock()  # fd-level redirection must not interleave between threads
 
 
 @contextlib.contextmanager
@@ -91,14 +101,15 @@ def _silence_stdout():
         fd = sys.__stdout__.fileno() if sys.__stdout__ is not None else 1
     except (AttributeError, OSError, ValueError):  # pragma: no cover
         fd = 1
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "wb") as devnull:
-            os.dup2(devnull.fileno(), fd)
-        yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
+    with _STDOUT_LOCK:
+        saved = os.dup(fd)
+        try:
+            with open(os.devnull, "wb") as devnull:
+                os.dup2(devnull.fileno(), fd)
+            yield
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
 
 
 def _mass_properties(v: np.ndarray, f: np.ndarray, mass: float):
@@ -122,6 +133,24 @@ def _mass_properties(v: np.ndarray, f: np.ndarray, mass: float):
             return com, w, axes
         return com, None, None
     return v.mean(axis=0), None, None
+
+
+def _convex_hull_if_convex(centred: np.ndarray, f: np.ndarray, tol: float | None):
+    """``(hull_verts, hull_faces)`` when the closed mesh fills its convex hull to within ``tol``, else None."""
+    if tol is None or tol < 0:
+        return None
+    mesh = make_trimesh(centred, f)
+    try:
+        if not mesh.is_watertight:
+            return None
+        vol = abs(float(mesh.volume))
+        hull = mesh.convex_hull
+        hvol = float(hull.volume)
+    except Exception:
+        return None
+    if hvol <= 0 or vol < (1.0 - tol) * hvol:
+        return None
+    return np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
 
 
 def _cache_key(centred: np.ndarray, f: np.ndarray, params: dict, pose_specific: bool) -> str:
@@ -169,11 +198,11 @@ def vhacd_decomposition(centred_verts, faces, out_obj: str | os.PathLike, params
 
 
 def _decomposition(centred: np.ndarray, f: np.ndarray, params: dict, cache_dir, tmp: str):
-    """Return (path to the hull OBJ, rotation R from the hull's frame to the current pose)."""
+    """(path to the hull OBJ, rotation R from the hull's frame to the current pose, read from cache?)."""
     if cache_dir is None:
         out = os.path.join(tmp, "hulls.obj")
         vhacd_decomposition(centred, f, out, params)
-        return out, np.eye(3)
+        return out, np.eye(3), False
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
     scale = float(np.abs(centred).max()) or 1.0
@@ -190,17 +219,26 @@ def _decomposition(centred: np.ndarray, f: np.ndarray, params: dict, cache_dir, 
             if ref is not None and ref.shape == centred.shape:
                 r, res = _kabsch(ref, centred)
                 if res <= tol:
-                    return str(obj_path), r
+                    return str(obj_path), r, True
             continue  # occupied by a mesh that does not align (mirror image, hash clash)
         with atomic_path(ref_path) as t:
             with open(t, "wb") as fh:
                 np.save(fh, centred)
         vhacd_decomposition(centred, f, obj_path, params)  # written last: marks the entry complete
-        return str(obj_path), np.eye(3)
+        return str(obj_path), np.eye(3), False
     # both keys taken by non-matching meshes: do not cache
     out = os.path.join(tmp, "hulls.obj")
     vhacd_decomposition(centred, f, out, params)
-    return out, np.eye(3)
+    return out, np.eye(3), False
+
+
+def _load_hull(path: str, kw: dict) -> int:
+    """Collision shape from a (multi-piece) convex OBJ; -1 when pybullet cannot read it."""
+    try:
+        with _silence_stdout():
+            return p.createCollisionShape(p.GEOM_MESH, fileName=path, **kw)
+    except p.error:
+        return -1
 
 
 def simulation_displacement(
@@ -218,6 +256,7 @@ def simulation_displacement(
     vhacd_cache_dir: str | os.PathLike | None = None,
     *,
     hand_restitution: float = 0.0,
+    convex_tolerance: float | None = 0.005,
     vhacd_resolution: int | None = None,
     vhacd_params: dict | None = None,
 ) -> float:
@@ -234,6 +273,9 @@ def simulation_displacement(
         friction: lateral friction of both bodies.
         restitution: the object's restitution; ``hand_restitution`` the hand's (Bullet multiplies them).
         vhacd_cache_dir: directory caching the decompositions (see module docstring).
+        convex_tolerance: an object whose volume is within this fraction of its convex hull's
+            is simulated with that exact hull instead of a V-HACD decomposition (``None``: always
+            decompose).
         vhacd_resolution: V-HACD voxel resolution (default 100000); ``vhacd_params`` overrides any
             of :data:`DEFAULT_VHACD_PARAMS`.
 
@@ -257,7 +299,13 @@ def simulation_displacement(
     centred = ov - com
 
     with tempfile.TemporaryDirectory(prefix="obman_sim_") as tmp:
-        hull_path, rot = _decomposition(centred, of, params, vhacd_cache_dir, tmp)
+        hull = _convex_hull_if_convex(centred, of, convex_tolerance)
+        if hull is not None:
+            hull_path, rot, cached = os.path.join(tmp, "hull.obj"), np.eye(3), False
+            with open(hull_path, "w") as fh:
+                fh.write(obj_text(*hull))
+        else:
+            hull_path, rot, cached = _decomposition(centred, of, params, vhacd_cache_dir, tmp)
         hand_path = os.path.join(tmp, "hand.obj")
         with open(hand_path, "w") as fh:
             fh.write(obj_text(hv, hf))
@@ -284,9 +332,12 @@ def simulation_displacement(
             hand_body = p.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=hand_col, **kw)
             p.changeDynamics(hand_body, -1, lateralFriction=float(friction), restitution=float(hand_restitution), **kw)
 
-            obj_col = p.createCollisionShape(p.GEOM_MESH, fileName=hull_path, **kw)
+            obj_col = _load_hull(hull_path, kw)
+            if obj_col < 0 and cached:  # unreadable cache entry: recompute it in place
+                vhacd_decomposition(centred @ rot, of, hull_path, params)  # the entry's reference frame
+                obj_col = _load_hull(hull_path, kw)
             if obj_col < 0:
-                raise RuntimeError(f"pybullet could not load the decomposition {hull_path}")
+                raise RuntimeError(f"pybullet could not load the object's collision shape {hull_path}")
             # Link frame = the hull file's (reference) frame; the body is rotated by ``rot`` into the
             # current pose. Inertia axes are expressed in the link frame.
             body_quat = Rotation.from_matrix(rot).as_quat().tolist()  # (x, y, z, w) like pybullet
