@@ -28,6 +28,7 @@ class EnergyParams:
     w_quality: float = 5.0
     mu: float = 0.5
     n_edges_search: int = 4  # coarser cones during search; full 8 for the final quality
+    max_quality_contacts: int = 6
 
 
 def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
@@ -43,7 +44,10 @@ def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.nda
     n_close = close.sum(axis=1)
     if with_quality:
         for b in np.flatnonzero(n_close >= params.min_close):
-            eps, _ = epsilon_volume(q[b, close[b]], n[b, close[b]], field.center_mass, field.max_radius,
+            # The closest few contacts carry the potential quality; more only slow qhull down.
+            idx = np.flatnonzero(close[b])
+            idx = idx[np.argsort(d[b, idx])[: params.max_quality_contacts]]
+            eps, _ = epsilon_volume(q[b, idx], n[b, idx], field.center_mass, field.max_radius,
                                     params.mu, n_edges=params.n_edges_search)
             if eps > 0:
                 e[b] -= params.w_quality * eps

@@ -1,11 +1,11 @@
 """Fast signed distance and closest-point queries against one object, batched.
 
-The object surface is sampled densely (with face normals) into a KD-tree; the
-signed distance of a query point is its offset along the nearest sample's normal
-(point-to-plane), which is exact on flat patches and within r²/2R of the truth on
-curved ones (r = sample spacing, R = curvature radius). Far from the surface the
-Euclidean distance to the sample is used instead, so the value stays a distance.
-Sign convention: positive outside, negative inside (metres).
+Two layers: a coarse signed-distance grid (trilinear lookup, O(1) per point) answers
+points away from the surface; points within a few grid cells of it are refined
+against dense surface samples (with face normals) in a KD-tree, taking the offset
+along the nearest sample's normal (point-to-plane). That is exact on flat patches
+and within r²/2R of the truth on curved ones (r = sample spacing, R = curvature
+radius). Sign convention: positive outside, negative inside (metres).
 """
 from __future__ import annotations
 
@@ -30,45 +30,84 @@ class ObjectField:
     center_mass: np.ndarray  # (3,)
     max_radius: float  # max distance from the centre of mass to a vertex (GraspIt's torque scale)
     collision_points: np.ndarray  # (C,3) sparse surface points for hand-hull penetration tests
+    grid: np.ndarray  # (X,Y,Z) signed distances at grid nodes
+    grid_origin: np.ndarray  # (3,)
+    grid_step: float
 
     @classmethod
-    def build(cls, mesh: trimesh.Trimesh, seed: int = 0, spacing: float = 0.0012,
-              max_samples: int = 120_000, n_collision: int = 1500) -> "ObjectField":
+    def build(cls, mesh: trimesh.Trimesh, seed: int = 0, spacing: float = 0.0012, max_samples: int = 120_000,
+              n_collision: int = 1500, grid_step: float = 0.003, grid_margin: float = 0.03) -> "ObjectField":
         rng = derive_rng(seed, "object_field", int(len(mesh.faces)))
         n = int(np.clip(mesh.area / spacing**2, 2000, max_samples))
-        # Even sampling (area-weighted) plus every vertex, so sharp corners are represented.
         pts, fidx = trimesh.sample.sample_surface_even(mesh, n, seed=int(rng.integers(2**31)))
         if len(pts) < n // 2:  # sample_surface_even can under-fill; top up uniformly
             extra, efidx = trimesh.sample.sample_surface(mesh, n - len(pts), seed=int(rng.integers(2**31)))
             pts, fidx = np.concatenate([pts, extra]), np.concatenate([fidx, efidx])
         normals = mesh.face_normals[fidx]
+        # Every vertex too, so sharp corners are represented.
         pts = np.concatenate([pts, mesh.vertices])
         normals = np.concatenate([normals, mesh.vertex_normals])
         cm = np.asarray(mesh.center_mass if mesh.is_volume else mesh.centroid, dtype=np.float64)
         sel = rng.choice(len(pts), size=min(n_collision, len(pts)), replace=False)
-        return cls(
+        fld = cls(
             mesh=mesh, samples=pts, normals=normals, tree=cKDTree(pts),
             spacing=float(np.sqrt(mesh.area / len(pts))), center_mass=cm,
             max_radius=float(np.linalg.norm(mesh.vertices - cm, axis=1).max()),
-            collision_points=pts[sel],
+            collision_points=pts[sel], grid=np.zeros((1, 1, 1)), grid_origin=np.zeros(3), grid_step=grid_step,
         )
+        lo = mesh.bounds[0] - grid_margin
+        dims = np.ceil((mesh.bounds[1] + grid_margin - lo) / grid_step).astype(int) + 1
+        axes = [lo[i] + grid_step * np.arange(dims[i]) for i in range(3)]
+        nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        fld.grid = fld._exact(nodes).reshape(tuple(dims))
+        fld.grid_origin = lo
+        return fld
+
+    def _exact(self, p: np.ndarray) -> np.ndarray:
+        dist, idx = self.tree.query(p, workers=1)
+        offset = np.einsum("ij,ij->i", p - self.samples[idx], self.normals[idx])
+        # Near the surface the plane offset is the accurate distance; farther out keep
+        # the Euclidean distance with the offset's sign.
+        return np.where(dist < 4.0 * self.spacing, offset, np.sign(offset) * dist)
+
+    def _grid_lookup(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Trilinear grid value and an 'outside the grid box' mask for points (N,3)."""
+        g = (p - self.grid_origin) / self.grid_step
+        dims = np.array(self.grid.shape)
+        outside = np.any((g < 0) | (g > dims - 1), axis=1)
+        g = np.clip(g, 0, dims - 1 - 1e-9)
+        i0 = np.floor(g).astype(np.int64)
+        t = g - i0
+        val = np.zeros(len(p))
+        for dx in (0, 1):
+            wx = t[:, 0] if dx else 1 - t[:, 0]
+            for dy in (0, 1):
+                wy = t[:, 1] if dy else 1 - t[:, 1]
+                for dz in (0, 1):
+                    wz = t[:, 2] if dz else 1 - t[:, 2]
+                    val += wx * wy * wz * self.grid[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
+        return val, outside
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(...,) signed distance (m, positive outside) for points (...,3)."""
+        shape = points.shape[:-1]
+        p = points.reshape(-1, 3)
+        sd, outside = self._grid_lookup(p)
+        sd = np.where(outside, np.maximum(sd, self.grid_step), sd)  # beyond the margin: outside
+        near = ~outside & (np.abs(sd) < 3.0 * self.grid_step)
+        if near.any():
+            sd[near] = self._exact(p[near])
+        return sd.reshape(shape)
 
     def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Signed distance, closest surface point and outward normal for points (...,3).
+        """Signed distance, closest surface sample and its outward normal for points (...,3).
 
-        Returns:
-            sd (...,) metres, positive outside; closest (...,3); normal (...,3).
+        Exact KD-tree path for every point: use for small sets (virtual contacts).
         """
         shape = points.shape[:-1]
         p = points.reshape(-1, 3)
         dist, idx = self.tree.query(p, workers=1)
         q, n = self.samples[idx], self.normals[idx]
         offset = np.einsum("ij,ij->i", p - q, n)
-        # Near the surface the plane offset is the accurate distance; farther out keep
-        # the Euclidean distance but the sign of the offset.
-        near = dist < 4.0 * self.spacing
-        sd = np.where(near, offset, np.sign(offset) * dist)
+        sd = np.where(dist < 4.0 * self.spacing, offset, np.sign(offset) * dist)
         return sd.reshape(shape), q.reshape(shape + (3,)), n.reshape(shape + (3,))
-
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        return self.query(points)[0]

@@ -86,7 +86,7 @@ def _approach(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, s: Sear
 
 
 def _contacts(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarray, tol: float,
-              per_part: int = 4) -> tuple[list[int], np.ndarray, np.ndarray]:
+              per_part: int = 2) -> tuple[list[int], np.ndarray, np.ndarray]:
     """Parts in contact and their contact points/normals on the object (one posed hand)."""
     v = hand.pose_vertices(R[None], P[None])[0]
     sd, q, n = fld.query(v)

@@ -102,16 +102,40 @@ class RigidHand:
 
     def points_inside_parts(self, R: np.ndarray, P: np.ndarray, points: np.ndarray, margin: float = 0.0,
                             parts: list[int] | None = None) -> np.ndarray:
-        """(B,16) count of ``points`` (N,3) inside each posed part hull (shrunk by ``margin`` m)."""
+        """(B,16) count of ``points`` (N,3) inside each posed part hull (shrunk by ``margin`` m).
+
+        Points are first culled by each part's bounding sphere, so only the few near a
+        part meet its face planes.
+        """
         B = R.shape[0]
         counts = np.zeros((B, N_PARTS), dtype=np.int64)
         for j in (range(N_PARTS) if parts is None else parts):
             h = self.hulls[j]
-            # Bring the points into the part's rest frame instead of moving every plane.
-            local = np.einsum("bji,bnj->bni", R[:, j], points[None] - P[:, j, None]) + self.rest_joints[j]
-            s = np.einsum("bnk,mk->bnm", local, h.planes[:, :3]) + h.planes[:, 3]
-            counts[:, j] = (s.max(axis=2) < -margin).sum(axis=1)
+            centre = np.einsum("bij,j->bi", R[:, j], self.hull_centres[j] - self.rest_joints[j]) + P[:, j]
+            # |p - c|² < r² without forming (B,N,3) differences.
+            d2 = (points * points).sum(1)[None] - 2.0 * centre @ points.T + (centre * centre).sum(1)[:, None]
+            bi, ni = np.nonzero(d2 < self.hull_radii[j] ** 2)
+            if len(bi) == 0:
+                continue
+            # Bring the candidate points into the part's rest frame instead of moving every plane.
+            local = np.einsum("kji,kj->ki", R[bi, j], points[ni] - P[bi, j]) + self.rest_joints[j]
+            s = local @ h.planes[:, :3].T + h.planes[:, 3]
+            inside = s.max(axis=1) < -margin
+            counts[:, j] = np.bincount(bi[inside], minlength=B)
         return counts
+
+    @property
+    def hull_centres(self) -> np.ndarray:
+        if not hasattr(self, "_hull_centres"):
+            self._hull_centres = np.array([h.verts.mean(0) for h in self.hulls])
+            self._hull_radii = np.array([np.linalg.norm(h.verts - c, axis=1).max()
+                                         for h, c in zip(self.hulls, self._hull_centres)])
+        return self._hull_centres
+
+    @property
+    def hull_radii(self) -> np.ndarray:
+        self.hull_centres
+        return self._hull_radii
 
 
 def _virtual_contacts(model: HandModel, verts: np.ndarray, part: np.ndarray,

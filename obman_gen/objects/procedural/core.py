@@ -50,9 +50,6 @@ class Piece:
         v = self.vertices if rotation is None else self.vertices @ np.asarray(rotation, dtype=np.float64).T
         return Piece(v + np.asarray(translation, dtype=np.float64), self.faces, self.vt, self.ft, self.part)
 
-    def with_part(self, part: int | np.ndarray) -> "Piece":
-        return Piece(self.vertices, self.faces, self.vt, self.ft, part)
-
     def with_uv_rect(self, u0: float, v0: float, u1: float, v1: float) -> "Piece":
         """A copy whose UVs (assumed in [0,1]) are squeezed into the rectangle [u0,u1]x[v0,v1]."""
         vt = self.vt * [u1 - u0, v1 - v0] + [u0, v0]
@@ -82,11 +79,6 @@ def rot_x(angle: float) -> np.ndarray:
 def rot_y(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float64)
-
-
-def rot_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- loft
@@ -159,7 +151,8 @@ def loft(
 # --------------------------------------------------------------------------- 2-D loops
 
 
-def rounded_rect_loop(half_w: float, half_h: float, radius: float, n_corner: int = 6, n_edge: int = 1) -> np.ndarray:
+def rounded_rect_loop(half_w: float, half_h: float, radius: float, n_corner: int = 6, n_edge: int = 1,
+                      min_radius: float = 0.0005) -> np.ndarray:
     """Counter-clockwise rounded rectangle outline centred at the origin.
 
     The point layout depends only on ``n_corner`` and ``n_edge``, so loops of
@@ -174,7 +167,7 @@ def rounded_rect_loop(half_w: float, half_h: float, radius: float, n_corner: int
     Returns:
         (4 * (n_corner + n_edge), 2) points.
     """
-    radius = float(np.clip(radius, 1e-5, 0.999 * min(half_w, half_h)))
+    radius = float(np.clip(radius, min(min_radius, 0.5 * min(half_w, half_h)), 0.999 * min(half_w, half_h)))
     cx, cy = half_w - radius, half_h - radius
     out = []
     centres = [(cx, cy), (-cx, cy), (-cx, -cy), (cx, -cy)]
@@ -192,6 +185,37 @@ def rounded_rect_loop(half_w: float, half_h: float, radius: float, n_corner: int
     return np.concatenate(out)
 
 
+def rounded_polygon_loop(corners: np.ndarray, radius: float, n_corner: int = 4) -> np.ndarray:
+    """Counter-clockwise convex polygon with rounded corners.
+
+    Args:
+        corners: (K,2) convex polygon corners, counter-clockwise, metres.
+        radius: corner rounding radius (clipped so the arcs fit on the sides).
+        n_corner: points per corner arc (>= 2).
+
+    Returns:
+        (K * n_corner, 2) points.
+    """
+    c = np.asarray(corners, dtype=np.float64)
+    k = len(c)
+    out = []
+    for i in range(k):
+        p_prev, p, p_next = c[i - 1], c[i], c[(i + 1) % k]
+        d0, d1 = p - p_prev, p_next - p
+        l0, l1 = np.linalg.norm(d0), np.linalg.norm(d1)
+        d0, d1 = d0 / l0, d1 / l1
+        turn = np.arccos(np.clip(np.dot(d0, d1), -1.0, 1.0))  # exterior angle
+        cut_max = 0.45 * min(l0, l1)
+        r = min(radius, cut_max / max(np.tan(turn / 2), 1e-9))
+        cut = r * np.tan(turn / 2)
+        n0 = np.array([-d0[1], d0[0]])  # inward normal of the incoming side (CCW polygon)
+        centre = p - d0 * cut + n0 * r
+        a0 = np.arctan2(-n0[1], -n0[0])
+        a = np.linspace(a0, a0 + turn, n_corner)
+        out.append(centre + r * np.stack([np.cos(a), np.sin(a)], -1))
+    return np.concatenate(out)
+
+
 def superellipse_loop(half_w: float, half_h: float, exponent: float, n: int) -> np.ndarray:
     """Counter-clockwise superellipse |x/a|^e + |y/b|^e = 1 with n points (e=2: ellipse, large e: box)."""
     t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
@@ -200,14 +224,12 @@ def superellipse_loop(half_w: float, half_h: float, exponent: float, n: int) -> 
     return np.stack([half_w * np.sign(c) * np.abs(c) ** p, half_h * np.sign(s) * np.abs(s) ** p], -1)
 
 
-def circle_loop(radius: float, n: int, phase: float = 0.0) -> np.ndarray:
-    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False) + phase
+def circle_loop(radius: float, n: int, phase: float | None = None) -> np.ndarray:
+    """Counter-clockwise circle of n points. The default phase (half a step) keeps
+    vertices off the axes through the centre, where the edges of symmetric
+    features would meet them exactly and booleans would leave slivers."""
+    t = np.linspace(0.0, 2 * np.pi, n, endpoint=False) + (np.pi / n if phase is None else phase)
     return radius * np.stack([np.cos(t), np.sin(t)], -1)
-
-
-def extrude_layers(loop2d_fn, z_and_inset: list[tuple[float, float]]) -> np.ndarray:
-    """Loops for :func:`loft` along +z: one per ``(z, inset)``, ``loop2d_fn(inset) -> (M,2)``."""
-    return np.stack([np.column_stack([loop2d_fn(d), np.full(len(loop2d_fn(d)), z)]) for z, d in z_and_inset])
 
 
 def rounded_edge_profile(height: float, radius_bottom: float, radius_top: float, n_round: int = 3,
@@ -284,6 +306,15 @@ def _from_manifold(man: m3d.Manifold) -> Piece:
     return Piece(props[used_rep, :3], faces, props[used_t, 3:5], tid.reshape(-1, 3), part)
 
 
+#: booleans leave sliver triangles where input edges nearly meet: edges shorter than
+#: ``SHORT_EDGE_TOL`` (m) are collapsed (surfaces move by less than it), then faces
+#: flatter than ``SLIVER_HEIGHT`` (m, height over the longest edge; 1 um outlives
+#: the 0.1 um rounding of a 7-decimal OBJ) get their long edge flipped. (manifold3d's own ``simplify`` would also merge the coplanar
+#: screen/bezel faces of a slab and lose their part labels, so it is not used.)
+SHORT_EDGE_TOL = 1e-5
+SLIVER_HEIGHT = 1e-6
+
+
 def union(pieces: list[Piece]) -> Piece:
     """Boolean union of overlapping closed pieces (manifold3d), keeping UVs and part labels."""
     if len(pieces) == 1:
@@ -291,28 +322,122 @@ def union(pieces: list[Piece]) -> Piece:
     man = m3d.Manifold.batch_boolean([_to_manifold(p) for p in pieces], m3d.OpType.Add)
     if man.status() != m3d.Error.NoError or man.is_empty():
         raise ValueError(f"union failed: {man.status()}")
-    return _from_manifold(man)
+    return clean_boolean_output(_from_manifold(man))
 
 
-def difference(a: Piece, tools: list[Piece]) -> Piece:
-    """Boolean difference ``a - union(tools)`` (manifold3d), keeping UVs and part labels."""
-    man = m3d.Manifold.batch_boolean([_to_manifold(a)] + [_to_manifold(t) for t in tools], m3d.OpType.Subtract)
-    if man.status() != m3d.Error.NoError or man.is_empty():
-        raise ValueError(f"difference failed: {man.status()}")
-    return _from_manifold(man)
+def clean_boolean_output(p: Piece) -> Piece:
+    """Remove boolean slivers: collapse sub-``SHORT_EDGE_TOL`` edges, then flip flat caps."""
+    return flip_slivers(collapse_short_edges(p, SHORT_EDGE_TOL), SLIVER_HEIGHT)
 
 
-def concat(pieces: list[Piece]) -> Piece:
-    """Disjoint union by concatenation (no boolean): the caller guarantees no overlap."""
-    vo = np.cumsum([0] + [len(p.vertices) for p in pieces])
-    to = np.cumsum([0] + [len(p.vt) for p in pieces])
-    return Piece(
-        np.concatenate([p.vertices for p in pieces]),
-        np.concatenate([p.faces + o for p, o in zip(pieces, vo)]),
-        np.concatenate([p.vt for p in pieces]),
-        np.concatenate([p.ft + o for p, o in zip(pieces, to)]),
-        np.concatenate([p.part for p in pieces]),
-    )
+def collapse_short_edges(p: Piece, tol: float, max_rounds: int = 8) -> Piece:
+    """Merge the endpoints of edges shorter than ``tol`` (metres), dropping the faces that vanish.
+
+    Booleans leave needle triangles with a sub-micron edge where input edges
+    nearly meet. Vertices move by less than ``tol``; UVs and part labels of the
+    surviving faces are kept; collapses that would break manifoldness are skipped
+    (the caller re-validates the result).
+    """
+    for _ in range(max_rounds):
+        v, f = p.vertices, p.faces
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e = np.unique(np.sort(e, axis=1), axis=0)
+        short = e[np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1) < tol]
+        if not len(short):
+            return p
+        nbr: dict[int, set[int]] = {}
+        ends = np.unique(short)
+        near = np.isin(e[:, 0], ends) | np.isin(e[:, 1], ends)  # 1-rings of the short edges' ends
+        for a, b in e[near]:
+            nbr.setdefault(int(a), set()).add(int(b))
+            nbr.setdefault(int(b), set()).add(int(a))
+        remap = np.arange(len(v))
+        used = np.zeros(len(v), dtype=bool)
+        for a, b in short:
+            a, b = int(a), int(b)
+            # link condition (exactly the two opposite vertices shared) keeps it manifold;
+            # freezing the 1-rings keeps this round's collapses independent
+            if used[a] or used[b] or len(nbr[a] & nbr[b]) != 2:
+                continue
+            remap[b] = a
+            used[list(nbr[a] | nbr[b])] = True  # neighbours not in `nbr` are never keys
+            used[a] = used[b] = True
+        if np.all(remap == np.arange(len(v))):
+            return p
+        f2 = remap[f]
+        keep = (f2[:, 0] != f2[:, 1]) & (f2[:, 1] != f2[:, 2]) & (f2[:, 0] != f2[:, 2])
+        live, f3 = np.unique(f2[keep], return_inverse=True)
+        p = Piece(v[live], f3.reshape(-1, 3), p.vt, p.ft[keep], p.part[keep])
+    return p
+
+
+def _heights(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Per-face height over the longest edge (m): ~0 for needles and caps alike."""
+    tri = v[f]
+    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    return area2 / np.maximum(longest, 1e-300)
+
+
+def flip_slivers(p: Piece, min_height: float, max_rounds: int = 6) -> Piece:
+    """Flip the longest edge of cap-shaped slivers (a vertex almost on the opposite edge).
+
+    Booleans leave such triangles where an intersection curve bends by a hair;
+    their edges are long, so collapsing short edges misses them. A flip is kept
+    only if it makes both triangles taller and keeps their orientation. Faces
+    keep the part label and corner UVs of the larger neighbour.
+    """
+    v = p.vertices
+    f, ft, part = p.faces.copy(), p.ft.copy(), p.part.copy()
+    for _ in range(max_rounds):
+        h = _heights(v, f)
+        bad = np.nonzero(h < min_height)[0]
+        if not len(bad):
+            break
+        nv = np.int64(len(v))
+        keys = (f * nv + np.roll(f, -1, axis=1)).ravel()  # directed edge (f[i,k] -> f[i,k+1]) at 3*i + k
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        added: set[tuple[int, int]] = set()  # edges made by this round's flips
+
+        def find(a: int, b: int) -> int:
+            """Flat index 3*i + k of the directed edge a -> b, or -1."""
+            q = np.searchsorted(sorted_keys, a * nv + b)
+            return int(order[q]) if q < len(keys) and sorted_keys[q] == a * nv + b else -1
+
+        touched: set[int] = set()
+        changed = False
+        for i in bad[np.argsort(h[bad], kind="stable")]:
+            if i in touched:
+                continue
+            tri = v[f[i]]
+            k = int(np.argmax(np.linalg.norm(tri[[1, 2, 0]] - tri, axis=1)))  # edge k: corner k -> k+1
+            a, b, c = int(f[i, k]), int(f[i, (k + 1) % 3]), int(f[i, (k + 2) % 3])
+            flat = find(b, a)
+            j, kj = flat // 3, flat % 3
+            if flat < 0 or j in touched:
+                continue
+            d = int(f[j, (kj + 2) % 3])
+            if c == d or find(c, d) >= 0 or find(d, c) >= 0 or (min(c, d), max(c, d)) in added:
+                continue
+            n_old = np.cross(v[f[j, 1]] - v[f[j, 0]], v[f[j, 2]] - v[f[j, 0]])
+            new = np.array([[c, a, d], [d, b, c]])
+            nn = np.cross(v[new[:, 1]] - v[new[:, 0]], v[new[:, 2]] - v[new[:, 0]])
+            hn = _heights(v, new)
+            if hn.min() <= h[i] or (nn @ n_old).min() <= 0:
+                continue
+            ti = {int(f[i, q]): int(ft[i, q]) for q in range(3)}
+            tj = {int(f[j, q]): int(ft[j, q]) for q in range(3)}
+            f[i], f[j] = new
+            ft[i] = [ti[c], tj[a], tj[d]]
+            ft[j] = [tj[d], tj[b], ti[c]]
+            part[i] = part[j]
+            touched.update((int(i), int(j)))
+            added.add((min(c, d), max(c, d)))
+            changed = True
+        if not changed:
+            break
+    return Piece(v, f, p.vt, ft, part)
 
 
 # --------------------------------------------------------------------------- UVs
@@ -378,3 +503,37 @@ def box_uv(vertices: np.ndarray, faces: np.ndarray, margin: float = 0.01) -> tup
         vt[sel, 0] = (offsets[c][0] + ru) * scale
         vt[sel, 1] = (offsets[c][1] + uu) * scale
     return np.clip(vt, 0.0, 1.0), inv.reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass
+class Built:
+    """What a category builder returns before centring/validation.
+
+    Attributes:
+        piece: the closed mesh (metres, object frame, not yet centred).
+        params: sampled parameters (plain floats/ints/strs).
+        material_hint: e.g. ``'glass'``, ``'plastic'``, ``'metal'``, ``'ceramic'``.
+        part_names: name of each part label, indexed by label.
+        uv: ``'keep'`` (the piece's own UVs) or ``'box'`` (replace by :func:`box_uv`).
+    """
+
+    piece: Piece
+    params: dict
+    material_hint: str
+    part_names: list[str]
+    uv: str = "keep"
+
+
+def uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    """One float from U(lo, hi) as a plain Python float (JSON-friendly params)."""
+    return float(rng.uniform(lo, hi))
+
+
+def choice(rng: np.random.Generator, options: list[str], p: list[float] | None = None) -> str:
+    """One option (a plain str), optionally weighted."""
+    if p is not None:
+        p = np.asarray(p, dtype=np.float64) / np.sum(p)
+    return str(options[int(rng.choice(len(options), p=p))])
