@@ -1,0 +1,142 @@
+"""The grasp planner on the embedded hand: closing, determinism, grasp files, resume and skips."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasp_planner.autograsp import CloseParams, close_fingers, finger_chains
+from grasp_planner.contact_zones import zones_from_share
+from grasp_planner.eigengrasp import EigengraspBasis
+from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, read_grasp_file
+from grasp_planner.object_field import ObjectField
+from grasp_planner.physics import penetration_depth
+from grasp_planner.planner import PlannerParams, plan_object
+from grasp_planner.rigid_hand import RigidHand
+from grasp_planner.run import plan_manifest
+from obman_gen.objects.manifest import build_object_manifest
+from obman_gen.objects.procedural import generate
+from obman_gen.seeding import derive_rng
+
+
+def small_params(**kw) -> PlannerParams:
+    p = PlannerParams(simulate=False, **kw)
+    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
+    return p
+
+
+def test_rigid_parts_follow_lbs(hand_model):
+    """Posing the rigid parts matches LBS on vertices whose skinning is (nearly) rigid."""
+    hand = RigidHand.from_model(hand_model)
+    rng = np.random.default_rng(0)
+    pose = hand_model.pca_to_pose(rng.normal(scale=0.3, size=(2, 3)), rng.normal(size=(2, 6)))
+    trans = rng.normal(scale=0.05, size=(2, 3))
+    from grasp_planner.rigid_hand import local_rotations
+
+    R, P = hand.forward_kinematics(pose[:, :3], trans, local_rotations(hand_model, pose[:, 3:]))
+    rigid = hand.pose_vertices(R, P)
+    lbs = hand_model.forward(pose=pose, trans=trans).verts
+    solid = hand_model.weights.max(1) > 1 - 1e-9
+    assert solid.sum() > 100
+    np.testing.assert_allclose(rigid[:, solid], lbs[:, solid], atol=1e-9)
+
+
+def test_virtual_contacts_are_on_the_palm_side(hand_model):
+    hand = RigidHand.from_model(hand_model)
+    n = trimesh.Trimesh(hand.rest_verts, hand_model.faces, process=False).vertex_normals[hand.virtual_contacts]
+    facing = np.einsum("ij,ij->i", n, hand.pad_dirs[hand.vc_part])
+    assert len(hand.virtual_contacts) >= 16 and (facing > 0.3).all()
+
+
+def test_closing_stops_at_contact(hand_model):
+    """Fingers close onto a slab under the palm and stop on its surface, not inside it."""
+    hand = RigidHand.from_model(hand_model)
+    basis = EigengraspBasis.from_model(hand_model)
+    v = hand.rest_verts
+    # Hand lies flat, palm facing -y; a slab whose top sits 1.5 cm below the palm, under the fingers.
+    top = v[:, 1].min() - 0.015
+    slab = trimesh.creation.box(extents=[0.3, 0.04, 0.3])
+    slab.apply_translation([v[:, 0].mean() - 0.05, top - 0.02, v[:, 2].mean()])
+    fld = ObjectField.build(slab)
+    params = CloseParams()
+    pose, flex, dmin = close_fingers(hand, fld, basis, np.zeros((1, 3)), np.zeros((1, 3)), None, params,
+                                     finger_pose=np.zeros((1, 45)))
+    assert (dmin >= -params.pen_tol - 1e-4).all(), "a part went into the slab"
+    for chain in finger_chains(hand):
+        tip = chain[-1]
+        assert flex[0, np.asarray(chain) - 1].sum() > 0.2, "finger did not close"
+        # Each finger ends on the slab: some part of it within the touch tolerance.
+        assert dmin[0, chain].min() < params.touch_tol + 1e-4, f"finger {hand_model.joint_names[tip]} stopped short"
+
+
+def test_plan_is_deterministic_and_touches(hand_model):
+    mesh = generate("can", derive_rng(0, "objects", "test-can"))
+    a, sa = plan_object(hand_model, mesh, derive_rng(5, "grasps", "can"), small_params())
+    b, sb = plan_object(hand_model, mesh, derive_rng(5, "grasps", "can"), small_params())
+    assert len(a) >= 1 and len(a) == len(b)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.mano_pose, y.mano_pose)
+        np.testing.assert_array_equal(x.trans, y.trans)
+        assert x.epsilon == y.epsilon > 0
+    # The stored MANO pose reproduces a hand that touches the object and barely penetrates it.
+    g = a[0]
+    verts = hand_model.forward(pose=g.mano_pose[None], trans=g.trans[None]).verts[0]
+    dist = np.abs(trimesh.proximity.signed_distance(mesh, verts))
+    assert dist.min() < 0.003
+    assert penetration_depth(verts, hand_model.faces, mesh.vertices, mesh.faces) <= 0.002
+    other = plan_object(hand_model, mesh, derive_rng(6, "grasps", "can"), small_params())[0]
+    assert not np.array_equal(other[0].mano_pose, g.mano_pose)
+
+
+def test_plan_manifest_resumes_and_records_broken_objects(tmp_path, hand_model):
+    man = tmp_path / "manifests"
+    build_object_manifest(out_dir=man, mesh_dir=tmp_path / "meshes", base_seed=0, per_category=1,
+                          categories=("can", "bottle", "bowl"), verbose=False)
+    lib_lines = [json.loads(x) for x in (man / "objects.jsonl").read_text().splitlines()[1:]]
+    broken = next(r for r in lib_lines if r["category"] == "bowl")
+    (tmp_path / "meshes" / broken["mesh"]).write_text("v 0 0 0\nf 1 1 1\n")  # corrupt after the manifest
+    gdir = man / "grasps"
+    s1 = plan_manifest(man / "objects.jsonl", gdir, base_seed=0, params=small_params())
+    assert s1.objects == 3 and s1.failed == 1 and s1.planned == 2
+    failed = [json.loads(x) for x in (gdir / "failed.jsonl").read_text().splitlines()]
+    assert failed[0]["object_id"] == broken["id"]
+    doc = read_grasp_file(grasp_path(gdir, lib_lines[0]["id"]))
+    for key in ("object_id", "object_cat", "object_scale", "hand", "object_mesh", "grasps", "seed"):
+        assert key in doc
+    for g in doc["grasps"]:
+        assert len(g["mano_pose"]) == 48 and len(g["pca_pose"]) == 45 and g["epsilon"] > 0
+        assert g["penetration_mm"] <= 2.0
+    mtime = grasp_path(gdir, lib_lines[0]["id"]).stat().st_mtime_ns
+    s2 = plan_manifest(man / "objects.jsonl", gdir, base_seed=0, params=small_params())
+    assert s2.resumed == 2 and s2.planned == 0 and s2.failed == 1
+    assert grasp_path(gdir, lib_lines[0]["id"]).stat().st_mtime_ns == mtime  # not redone
+
+
+def test_grasps_refused_for_another_hand_or_mesh(tmp_path, hand_model, left_hand_model):
+    doc = {"hand": {"sha256": hand_model.sha256, "side": "right", "source": "embedded", "file": "x"},
+           "object_mesh": {"sha256": "abc"}, "object_id": "o"}
+    check_compatible(doc, hand_model, "abc")
+    with pytest.raises(GraspFileError, match="re-plan"):
+        check_compatible(doc, left_hand_model, "abc")
+    with pytest.raises(GraspFileError, match="another mesh"):
+        check_compatible(doc, hand_model, "def")
+    with pytest.raises(GraspFileError, match="not found"):
+        read_grasp_file(tmp_path / "missing.json")
+
+
+def test_contact_zones_are_connected_regions(hand_model):
+    share = np.zeros(hand_model.n_verts)
+    tips = [hand_model.tip_vertex_ids[f] for f in ("thumb", "index", "middle")]
+    import scipy.sparse
+
+    f = hand_model.faces
+    adj = scipy.sparse.coo_matrix((np.ones(f.size), (f.ravel(), np.roll(f, 1, axis=1).ravel())),
+                                  shape=(hand_model.n_verts,) * 2).tocsr()
+    for t in tips:
+        ring = np.unique(np.r_[t, adj[t].indices])
+        share[ring] = 0.5
+    zones = zones_from_share(hand_model, share, threshold=0.08)
+    assert len(zones) == 3
+    assert sorted(int(np.isin(tips, z).sum()) for z in zones) == [1, 1, 1]
