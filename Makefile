@@ -12,7 +12,7 @@ CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,
 APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
             libglvnd0 libxext6 libxcb1 libxau6 libxdmcp6 libbsd0
 
-.PHONY: setup apt demo test assets hand sheets bench clean
+.PHONY: setup apt demo test assets hand sheets grasps contact-zones bench clean
 
 setup: $(STAMP)
 
@@ -47,6 +47,12 @@ assets: setup
 
 sheets: setup
 	$(CLI) sheets
+
+grasps: setup
+	$(CLI) grasps --jobs $(JOBS)
+
+contact-zones: setup
+	$(CLI) contact-zones
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -104,6 +104,19 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     build_assets(cfg, manifests, root / "assets", per_category=cfg.demo.per_category)
     for p in write_sheets(cfg, manifests, root, per_category=cfg.demo.per_category):
         print(f"wrote {p}")
+    # Grasps for the first few objects of each category, then their picture and contact zones.
+    from grasp_planner.report import write_grasps_sheet
+    from grasp_planner.run import plan_manifest
+    from grasp_planner.zones_run import compute_contact_zones
+    from obman_gen.objects.library import ObjectLibrary
+
+    lib = ObjectLibrary(manifests / "objects.jsonl")
+    ids = [i for c in cfg.objects.categories for i in lib.ids(category=c)[: cfg.demo.grasp_objects_per_category]]
+    plan_manifest(manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
+                  mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None, ids=ids,
+                  jobs=cfg.demo.jobs, params=_planner_params(cfg))
+    print(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
+    compute_contact_zones(cfg, manifests, root)
     write_resolved_config(cfg, root)
     print(f"demo: done in {time.perf_counter() - t0:.1f} s; outputs under {root}")
     return 0

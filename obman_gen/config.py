@@ -69,7 +69,9 @@ class GraspsConfig:
 @dataclass
 class DemoConfig:
     out_dir: str = "data/demo"
-    per_category: int = 4
+    per_category: int = 4  # objects built per category
+    grasp_objects_per_category: int = 1  # objects planned per category
+    jobs: int = 2
 
 
 @dataclass
