@@ -58,10 +58,16 @@ class RigidHand:
             hulls.append(PartHull(verts=pv[h.vertices], faces=h.simplices, planes=h.equations))
         # Palmar direction: the side a part flexes toward (cross of flexion and twist axes);
         # the palm uses the mean of the four MCP flexion pads.
+        # Use the bone direction rather than the twist axis: a mirrored (left) model's twist
+        # axes point back along the bone, its bones do not.
         axes = model.joint_axes
+        tips = {f: verts[i] for f, i in model.tip_vertex_ids.items()}
         pad = np.zeros((N_PARTS, 3))
         for j in range(1, N_PARTS):
-            pad[j] = _unit(np.cross(axes[j, 0], axes[j, 2]))
+            name = model.joint_names[j]
+            kids = np.flatnonzero(model.parents == j)
+            child = joints[kids[0]] if len(kids) else tips[name[:-1]]
+            pad[j] = _unit(np.cross(axes[j, 0], child - joints[j]))
         fingers_mcp = [model.joint_names.index(n) for n in ("index1", "middle1", "ring1", "pinky1")]
         pad[0] = _unit(pad[fingers_mcp].mean(0))
         vc, vc_part = _virtual_contacts(model, verts, part, pad)

@@ -1,0 +1,176 @@
+"""Sample one ObMan-style scene: a planned grasp, a random global rotation, the hand root on
+the optical axis, lighting, materials and a background. No bpy here: the output is a
+plain :class:`~obman_gen.scene.SceneDescription` plus the geometry the annotations need.
+
+Frames: the grasp lives in the object frame (metres). A sample maps it to the Blender
+camera frame by x_cam = R·(x_obj − root) + (0, 0, −z): R uniform in SO(3), root = the
+middle-finger MCP, z ~ U[z_min, z_max] (ObMan: [0.5, 0.8] m).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, read_grasp_file
+from obman_gen.hand.model import HandModel
+from obman_gen.hand.schema import ROOT_KEYPOINT
+from obman_gen.objects.library import ObjectLibrary
+from obman_gen.scene import (
+    LABEL_LEFT_FINGERS,
+    LABEL_LEFT_HAND,
+    LABEL_OBJECT,
+    LABEL_RIGHT_FINGERS,
+    LABEL_RIGHT_HAND,
+    Camera,
+    LightingSpec,
+    MaterialSpec,
+    MeshSpec,
+    SceneDescription,
+)
+
+@dataclass
+class GraspRef:
+    object_id: str
+    index: int
+    grasp: dict
+
+
+@dataclass
+class SampledScene:
+    """A scene plus the ground truth the writer stores."""
+
+    scene: SceneDescription
+    hand_verts: np.ndarray  # (V,3) camera frame
+    hand_keypoints: np.ndarray  # (21,3) camera frame, ObMan order
+    obj_transform: np.ndarray  # (4,4) object frame (metric, manifest mesh) -> camera frame
+    annotations: dict[str, Any] = field(default_factory=dict)
+
+
+class GraspIndex:
+    """All usable grasps of one split's objects (files checked against the hand and meshes)."""
+
+    def __init__(self, lib: ObjectLibrary, grasps_dir, model: HandModel, split: str):
+        self.refs: list[GraspRef] = []
+        self.problems: list[str] = []
+        for oid in lib.ids(split=split):
+            p = grasp_path(grasps_dir, oid)
+            try:
+                doc = read_grasp_file(p)
+                check_compatible(doc, model, lib.record(oid)["mesh_sha256"], p)
+            except GraspFileError as exc:
+                self.problems.append(str(exc))
+                continue
+            for k, g in enumerate(doc["grasps"]):
+                self.refs.append(GraspRef(oid, k, g))
+        if not self.refs:
+            detail = ("; e.g. " + self.problems[0]) if self.problems else ""
+            raise GraspFileError(f"no usable grasps for split {split!r} under {grasps_dir}: run `make grasps` "
+                                 f"(or `obman-gen grasps --split {split}`){detail}")
+
+
+def random_sh(rng: np.random.Generator) -> np.ndarray:
+    """(9,3) SH lighting as SURREAL/ObMan drew it: a positive ambient term, random higher
+    orders, a light from above on average; a mild random tint."""
+    c = 0.7 * (2 * rng.random(9) - 1)
+    c[0] = 0.5 + 0.9 * rng.random()
+    c[1] = -0.7 * rng.random()
+    tint = 1.0 + rng.uniform(-0.12, 0.12, size=3)
+    return c[:, None] * tint[None, :]
+
+
+SKIN_TONES = np.array([[0.93, 0.77, 0.67], [0.87, 0.67, 0.55], [0.78, 0.57, 0.44], [0.63, 0.44, 0.33],
+                       [0.48, 0.32, 0.23], [0.33, 0.22, 0.16]])
+
+
+def hand_materials(rng: np.random.Generator, side: str, texture: np.ndarray | None = None) -> list[MaterialSpec]:
+    """Palm and finger materials (same skin, distinct segmentation labels)."""
+    tone = SKIN_TONES[rng.integers(len(SKIN_TONES))] * rng.uniform(0.92, 1.05, size=3)
+    tone = tuple(np.clip(tone, 0, 1))
+    palm, fingers = (LABEL_RIGHT_HAND, LABEL_RIGHT_FINGERS) if side == "right" else (LABEL_LEFT_HAND, LABEL_LEFT_FINGERS)
+    kw = dict(base_color=tone, texture=texture, roughness=0.55, subsurface=0.15)
+    return [MaterialSpec("hand_palm", label=palm, **kw), MaterialSpec("hand_fingers", label=fingers, **kw)]
+
+
+_HINT = {  # material_hint -> (roughness range, metallic, transmission)
+    "metal": ((0.2, 0.45), 1.0, 0.0), "glass": ((0.05, 0.2), 0.0, 0.0), "plastic": ((0.3, 0.7), 0.0, 0.0),
+    "ceramic": ((0.15, 0.4), 0.0, 0.0), "screen": ((0.1, 0.3), 0.0, 0.0),
+}
+
+
+def object_materials(rng: np.random.Generator, mesh: trimesh.Trimesh) -> tuple[list[MaterialSpec], np.ndarray | None]:
+    """One material per object part (procedural part ids) with colours by material hint."""
+    hint = str(mesh.metadata.get("material_hint", "plastic"))
+    parts = mesh.metadata.get("part_ids")
+    n_parts = int(np.max(parts)) + 1 if parts is not None and len(parts) == len(mesh.faces) else 1
+    mats = []
+    for k in range(n_parts):
+        rough, metal, trans = _HINT.get(hint, _HINT["plastic"])
+        color = rng.uniform(0.05, 0.95, size=3)
+        if hint == "metal" and k == 0:
+            color = np.full(3, rng.uniform(0.5, 0.9))
+        mats.append(MaterialSpec(f"object_part{k}", base_color=tuple(color), roughness=float(rng.uniform(*rough)),
+                                 metallic=metal, transmission=trans, label=LABEL_OBJECT))
+    face_mat = np.asarray(parts, dtype=np.int64) if n_parts > 1 else None
+    return mats, face_mat
+
+
+class SceneSampler:
+    """Draws scenes for one split from the grasps, objects, hand and backgrounds."""
+
+    def __init__(self, model: HandModel, lib: ObjectLibrary, grasps: GraspIndex, backgrounds, split: str,
+                 camera: Camera | None = None, z_range: tuple[float, float] = (0.5, 0.8)):
+        self.model, self.lib, self.grasps, self.backgrounds = model, lib, grasps, backgrounds
+        self.split, self.camera, self.z_range = split, camera or Camera(), z_range
+        self._load = lru_cache(maxsize=32)(self.lib.load)
+        # Hand faces split into palm (the wrist part) and fingers for the labels.
+        self._finger_face = (model.part_labels[model.faces] != 0).sum(1) >= 2
+
+    def sample(self, rng: np.random.Generator, seed: int) -> SampledScene:
+        ref = self.grasps.refs[int(rng.integers(len(self.grasps.refs)))]
+        g = ref.grasp
+        mesh = self._load(ref.object_id)
+        pose, trans = np.asarray(g["mano_pose"], float), np.asarray(g["mano_trans"], float)
+        # Grasps are planned with the hand that renders them (either side), so the pose
+        # applies as it is.
+        obj_v = np.asarray(mesh.vertices)
+        faces_obj = np.asarray(mesh.faces)
+        out = self.model.forward(pose=pose[None], trans=trans[None])
+        hv, kp = out.verts[0], out.keypoints[0]
+        root = kp[ROOT_KEYPOINT]
+        R = Rotation.random(random_state=rng).as_matrix()
+        z = rng.uniform(*self.z_range)
+        t = -R @ root + np.array([0.0, 0.0, -z])
+        to_cam = lambda x: x @ R.T + t  # noqa: E731
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, t
+        hand_cam, kp_cam, obj_cam = to_cam(hv), to_cam(kp), to_cam(obj_v)
+
+        hand_mats = hand_materials(rng, self.model.side)
+        obj_mats, obj_face_mat = object_materials(rng, mesh)
+        bg, bg_path, bg_errors = self.backgrounds.sample(rng, self.split, self.camera.width, self.camera.height)
+        ft = mesh.metadata.get("ft")
+        meshes = [
+            MeshSpec("hand", "hand", hand_cam, self.model.faces, hand_mats,
+                     face_material=self._finger_face.astype(np.int64), uv=self.model.vt,
+                     face_uv=self.model.ft),
+            MeshSpec("object", "object", obj_cam, faces_obj, obj_mats, face_material=obj_face_mat,
+                     uv=mesh.metadata.get("vt"),
+                     face_uv=ft),
+        ]
+        sh = random_sh(rng)
+        scene = SceneDescription(meshes=meshes, camera=self.camera, lighting=LightingSpec(sh_coeffs=sh),
+                                 background=bg, seed=seed % (2**31),
+                                 meta={"object_id": ref.object_id, "grasp_index": ref.index})
+        rec = self.lib.record(ref.object_id)
+        ann = {
+            "object_id": ref.object_id, "grasp_index": ref.index, "class_id": rec["synset"],
+            "obj_scale": float(rec["scale"]), "z": float(z), "hand_global_rot": Rotation.from_matrix(R).as_rotvec(),
+            "bg_path": bg_path, "bg_errors": bg_errors, "sh_coeffs": sh, "mano_pose_object_frame": pose,
+            "mano_trans_object_frame": trans, "grasp": g,
+        }
+        return SampledScene(scene=scene, hand_verts=hand_cam, hand_keypoints=kp_cam, obj_transform=T, annotations=ann)
