@@ -41,7 +41,9 @@ class GraspRunSummary:
 
 
 def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, Any]:
-    _, pca = model.pose_to_pca(c.mano_pose[None], k=45)
+    from obman_gen.dataset.meta import flat_pca
+
+    pca = flat_pca(model, c.finger_pose[None])  # ObMan's convention: no hands_mean subtracted
     names = model.joint_names
     return {
         "mano_pose": [float(x) for x in c.mano_pose],

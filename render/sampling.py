@@ -149,6 +149,12 @@ class SceneSampler:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, t
         hand_cam, kp_cam, obj_cam = to_cam(hv), to_cam(kp), to_cam(obj_v)
+        # The same hand as a camera-frame MANO pose: LBS rotates about the rest wrist J0, so
+        # x_cam = R·R_g·(v − J0) + J0 + [R·(J0 + trans − root) + t − J0].
+        J0 = self.model.rest_joints[0]
+        R_g = Rotation.from_rotvec(pose[:3]).as_matrix()
+        pose_cam = np.concatenate([Rotation.from_matrix(R @ R_g).as_rotvec(), pose[3:]])
+        trans_cam = R @ (J0 + trans - root) + t - J0
 
         hand_mats = hand_materials(rng, self.model.side)
         obj_mats, obj_face_mat = object_materials(rng, mesh)
@@ -171,6 +177,6 @@ class SceneSampler:
             "object_id": ref.object_id, "grasp_index": ref.index, "class_id": rec["synset"],
             "obj_scale": float(rec["scale"]), "z": float(z), "hand_global_rot": Rotation.from_matrix(R).as_rotvec(),
             "bg_path": bg_path, "bg_errors": bg_errors, "sh_coeffs": sh, "mano_pose_object_frame": pose,
-            "mano_trans_object_frame": trans, "grasp": g,
+            "mano_trans_object_frame": trans, "grasp": g, "hand_pose_cam": pose_cam, "hand_trans_cam": trans_cam,
         }
         return SampledScene(scene=scene, hand_verts=hand_cam, hand_keypoints=kp_cam, obj_transform=T, annotations=ann)
