@@ -67,6 +67,28 @@ class GraspsConfig:
 
 
 @dataclass
+class RenderConfig:
+    n_train: int = 200  # samples per split (ObMan: 141K / 6K / 6K)
+    n_val: int = 20
+    n_test: int = 20
+    shard_size: int = 20  # samples per shard (one `make render SHARD=n` job)
+    width: int = 256
+    height: int = 256
+    cycles_samples: int = 8
+    denoise: bool = True  # OpenImageDenoise, fast prefilter
+    device: str = "CPU"  # CPU | CUDA | OPTIX
+    threads: int = 0  # Cycles threads (0 = all cores)
+    jpeg_quality: int = 95
+    z_min: float = 0.5  # hand-root depth range (m)
+    z_max: float = 0.8
+    min_hand_pixels: int = 100  # visibility filter (ObMan's thresholds)
+    min_obj_pixels: int = 100
+    min_obj_visibility: float = 0.4  # share of the object's O-pixels still visible in HO
+    max_attempts: int = 50  # resampling attempts per sample index before the shard reports it
+    recycle_every: int = 200  # a worker process renders this many samples, then is replaced (0 = never)
+
+
+@dataclass
 class DemoConfig:
     out_dir: str = "data/demo"
     per_category: int = 4  # objects built per category
@@ -81,6 +103,7 @@ class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     objects: ObjectsConfig = field(default_factory=ObjectsConfig)
     grasps: GraspsConfig = field(default_factory=GraspsConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
     demo: DemoConfig = field(default_factory=DemoConfig)
 
     def validate(self) -> None:
@@ -92,6 +115,10 @@ class Config:
         fr = self.objects.split_fractions
         if len(fr) != 3 or any(f < 0 for f in fr) or abs(sum(fr) - 1.0) > 1e-6:
             raise ConfigError(f"objects.split_fractions must be 3 non-negative numbers summing to 1, got {fr}")
+        if self.render.device.upper() not in ("CPU", "CUDA", "OPTIX"):
+            raise ConfigError(f"render.device must be CPU, CUDA or OPTIX, got {self.render.device!r}")
+        if self.render.shard_size < 1:
+            raise ConfigError("render.shard_size must be >= 1")
         if self.seed < 0:
             raise ConfigError(f"seed must be non-negative, got {self.seed}")
 

@@ -1,0 +1,11 @@
+"""The embedded default hand: a procedurally generated right hand in the MANO schema.
+
+``build_embedded_hand(seed)`` returns a model dict that any MANO-schema consumer
+(the loader, :func:`obman_gen.hand.lbs.lbs`) uses like the real release; see
+:mod:`.build` for the keys, :mod:`.kinematics` for the joint-angle convention
+(``pose_from_dofs``), and :mod:`.uv` for the texture layout.
+"""
+from .build import build_embedded_hand
+from .kinematics import dofs_from_pose, pose_from_dofs
+
+__all__ = ["build_embedded_hand", "pose_from_dofs", "dofs_from_pose"]

@@ -1,0 +1,108 @@
+"""Assemble the embedded default hand as a MANO-schema model dict.
+
+Pipeline: skeleton -> skin SDF -> mesh -> skinning weights -> shape space ->
+joint regressor -> canonical postures -> sampled postures -> PCA -> UVs.
+Everything but the posture sampling is independent of ``seed``; the sampling
+draws from ``derive_rng(seed, "embedded_hand", "postures")``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..schema import JOINT_NAMES, N_JOINTS
+from .kinematics import pose_from_dofs
+from .collisions import CollisionModel
+from .pose_space import fit_pca, sample_postures
+from .postures import canonical_postures
+from .regressor import joint_regressor
+from .shape_space import SHAPE_COMPONENTS, shape_space
+from .skeleton import HandParams, build_skeleton, kintree_table
+from .skinning import skinning_weights, tip_vertex_ids
+from .surface import HandSDF, extract_mesh
+from .uv import uv_charts
+
+VERSION = "1.0"
+N_POSTURES = 2000
+TARGET_FACES = 1540
+
+
+def palm_width(verts: np.ndarray, weights: np.ndarray, skel) -> float:
+    """Breadth (m, along z) of the skin across the MCP heads, thumb parts excluded."""
+    x0 = 0.5 * (skel.J[JOINT_NAMES.index("index1"), 0] + skel.J[JOINT_NAMES.index("pinky1"), 0])
+    thumb = [JOINT_NAMES.index(n) for n in ("thumb1", "thumb2", "thumb3")]
+    sel = (np.abs(verts[:, 0] - x0) < 0.004) & ~np.isin(weights.argmax(axis=1), thumb)
+    return float(np.ptp(verts[sel, 2]))
+
+
+def build_embedded_hand(seed: int = 0) -> dict:
+    """Build the embedded right hand (MANO schema + the extras of ``schema.EXTRA_KEYS``).
+
+    Frame: metres, wrist joint at the origin, fingers along -x, dorsum +y, thumb +z.
+
+    Returns:
+        dict with ``v_template`` (V,3), ``f`` (F,3) int64, ``kintree_table`` (2,16) int64,
+        ``J`` (16,3), ``J_regressor`` (16,V), ``weights`` (V,16), ``shapedirs`` (V,3,10),
+        ``posedirs`` (V,3,135) (zeros: no pose correctives), ``hands_components`` (45,45),
+        ``hands_mean`` (45,), ``hands_coeffs`` (N,45), ``bs_style`` 'lbs', ``bs_type``
+        'lrotmin', and ``vt``, ``ft``, ``joint_names``, ``tip_vertex_ids``, ``joint_axes``
+        (16,3,3), ``joint_limits`` (16,3,2), ``obman_gen`` (provenance and parameters).
+    """
+    params = HandParams()
+    skel = build_skeleton(params)
+    field = HandSDF(skel)
+    mesh = extract_mesh(field, target_faces=TARGET_FACES)
+    v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+
+    weights, coords = skinning_weights(skel, v, f, field.part_distances(v))
+    shapedirs, joint_dirs = shape_space(skel, v, weights)
+    J_regressor = joint_regressor(skel, v, coords, shapedirs, joint_dirs)
+
+    collision = CollisionModel(skel, field.palm_sdf)
+    postures = canonical_postures(skel, collision)
+    dofs, _ = sample_postures(skel, postures, collision, N_POSTURES, seed)
+    mean, components, coeffs = fit_pca(pose_from_dofs(dofs, skel.joint_axes))
+
+    vt, ft, uv_layout = uv_charts(skel, v, f, weights)
+    tips = tip_vertex_ids(skel, v, weights)
+    middle_tip = v[tips["middle"]]
+
+    return {
+        "v_template": v,
+        "f": f,
+        "kintree_table": kintree_table(),
+        "J": skel.J.copy(),
+        "J_regressor": J_regressor,
+        "weights": weights,
+        "shapedirs": shapedirs,
+        "posedirs": np.zeros((len(v), 3, 9 * (N_JOINTS - 1))),
+        "hands_components": components,
+        "hands_mean": mean,
+        "hands_coeffs": coeffs,
+        "bs_style": "lbs",
+        "bs_type": "lrotmin",
+        "vt": vt,
+        "ft": ft,
+        "joint_names": tuple(JOINT_NAMES),
+        "tip_vertex_ids": tips,
+        "joint_axes": skel.joint_axes.copy(),
+        "joint_limits": skel.joint_limits.copy(),
+        "obman_gen": {
+            "generator": "obman_gen.hand.embedded",
+            "version": VERSION,
+            "seed": int(seed),
+            "hand": "right",
+            "units": "m",
+            "frame": "wrist joint at origin; fingers -x, dorsum +y, thumb +z",
+            "hand_length_m": float(np.linalg.norm(middle_tip - skel.J[0])),
+            "palm_width_m": palm_width(v, weights, skel),
+            "shape_components": [name for name, _ in SHAPE_COMPONENTS],
+            "pose_dofs": "angles (15,3) about joint_axes rows [flexion, abduction, twist]; "
+                         "R = R_flex @ R_abd @ R_twist (see kinematics.pose_from_dofs)",
+            "posedirs": "zeros (no pose-corrective blend shapes)",
+            "n_postures": int(len(coeffs)),
+            "postures": {k: np.asarray(d, dtype=np.float64) for k, d in postures.items()},
+            "uv_layout": uv_layout,
+            "params": params.summary(),
+        },
+    }

@@ -1,0 +1,233 @@
+"""Adaptive isotropic remeshing of a closed triangle mesh onto an implicit surface.
+
+Botsch & Kobbelt (2004) style: split long edges, collapse short ones, flip edges
+toward valence 6, relax tangentially, project back onto the surface; "long" and
+"short" are relative to a sizing field ``h(x)`` (target edge length, m), so the
+fingers can be finer than the palm. Operations in one sweep act on disjoint
+neighbourhoods, so the adjacency computed at the start of a sweep stays valid.
+The mesh stays a closed, consistently oriented 2-manifold throughout.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+Points = np.ndarray  # (N,3)
+
+
+def _edges(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges (E,2) (sorted pairs) and, per edge, its two faces (E,2)."""
+    he = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    face_of = np.tile(np.arange(len(f)), 3)
+    key = np.sort(he, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, face_of = key[order], face_of[order]
+    # A closed manifold has every edge exactly twice.
+    edges = key[0::2]
+    if not np.array_equal(edges, key[1::2]):
+        raise ValueError("mesh is not a closed 2-manifold")
+    return edges, np.stack([face_of[0::2], face_of[1::2]], axis=1)
+
+
+def _vertex_faces(f: np.ndarray, n_v: int) -> list[list[int]]:
+    out: list[list[int]] = [[] for _ in range(n_v)]
+    for i, tri in enumerate(f):
+        for v in tri:
+            out[v].append(i)
+    return out
+
+
+def _normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-20)
+
+
+def _opposite(tri: np.ndarray, a: int, b: int) -> int:
+    return int(tri[(tri != a) & (tri != b)][0])
+
+
+def _oriented(tri: np.ndarray, a: int, b: int) -> bool:
+    """True if the face runs a -> b."""
+    i = int(np.flatnonzero(tri == a)[0])
+    return int(tri[(i + 1) % 3]) == b
+
+
+def split_long_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray]) -> tuple[Points, np.ndarray]:
+    """Split every edge longer than 4/3 of the target length at its midpoint (repeated sweeps)."""
+    for _ in range(8):
+        edges, ef = _edges(f)
+        length = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
+        target = h(0.5 * (v[edges[:, 0]] + v[edges[:, 1]]))
+        long = np.flatnonzero(length > 4.0 / 3.0 * target)
+        if not len(long):
+            break
+        long = long[np.argsort(-length[long])]
+        used = np.zeros(len(f), bool)
+        new_v = [v]
+        new_f = []
+        keep = np.ones(len(f), bool)
+        n_v = len(v)
+        for e in long:
+            f1, f2 = ef[e]
+            if used[f1] or used[f2]:
+                continue
+            used[f1] = used[f2] = True
+            a, b = edges[e]
+            if not _oriented(f[f1], a, b):
+                f1, f2 = f2, f1
+            c, d = _opposite(f[f1], a, b), _opposite(f[f2], a, b)
+            m = n_v
+            n_v += 1
+            new_v.append(0.5 * (v[a] + v[b])[None])
+            keep[f1] = keep[f2] = False
+            new_f += [(a, m, c), (m, b, c), (b, m, d), (m, a, d)]
+        v = np.concatenate(new_v)
+        f = np.concatenate([f[keep], np.array(new_f, dtype=f.dtype).reshape(-1, 3)])
+    return v, f
+
+
+def collapse_short_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray]) -> tuple[Points, np.ndarray]:
+    """Collapse edges shorter than 4/5 of the target length into their midpoints (one sweep).
+
+    A collapse is skipped if it breaks the link condition (would pinch the
+    surface), leaves a vertex of valence < 4, creates an edge longer than 4/3
+    of the target, or flips/tilts a surrounding face by more than ~60 degrees.
+    """
+    edges, ef = _edges(f)
+    length = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
+    target = h(0.5 * (v[edges[:, 0]] + v[edges[:, 1]]))
+    short = np.flatnonzero(length < 0.8 * target)
+    if not len(short):
+        return v, f
+    short = short[np.argsort(length[short])]
+    vf = _vertex_faces(f, len(v))
+    nbr = [set(f[fs].ravel()) - {i} for i, fs in enumerate(vf)]
+    fn = _normals(v, f)
+    h_v = h(v)
+    locked = np.zeros(len(v), bool)
+    alive = np.ones(len(f), bool)
+    v = v.copy()
+    f = f.copy()
+    remap = np.arange(len(v))
+    for e in short:
+        a, b = (int(x) for x in edges[e])
+        if locked[a] or locked[b]:
+            continue
+        f1, f2 = ef[e]
+        c, d = _opposite(f[f1], a, b), _opposite(f[f2], a, b)
+        if nbr[a] & nbr[b] != {c, d}:
+            continue  # link condition
+        if len(nbr[c]) <= 4 or len(nbr[d]) <= 4:
+            continue
+        if len(nbr[a] | nbr[b]) - 2 < 4:
+            continue
+        m = 0.5 * (v[a] + v[b])
+        ring = (nbr[a] | nbr[b]) - {a, b}
+        ring_ids = np.fromiter(ring, dtype=np.int64)
+        if np.any(np.linalg.norm(v[ring_ids] - m, axis=1) > 4.0 / 3.0 * np.minimum(h_v[ring_ids], target[e])):
+            continue
+        touched = [i for i in set(vf[a]) | set(vf[b]) if i not in (f1, f2)]
+        tri = f[touched].copy()
+        tri[(tri == a) | (tri == b)] = a
+        pos = np.where((tri == a)[..., None], m, v[tri])
+        n_new = np.cross(pos[:, 1] - pos[:, 0], pos[:, 2] - pos[:, 0])
+        norm = np.linalg.norm(n_new, axis=1)
+        if np.any(norm < 1e-14) or np.any(np.sum(n_new * fn[touched], axis=1) < 0.5 * norm):
+            continue
+        v[a] = m
+        f[touched] = tri
+        alive[f1] = alive[f2] = False
+        remap[b] = a
+        locked[list(ring | {a, b})] = True
+    f = f[alive]
+    used = np.zeros(len(v), bool)
+    used[f.ravel()] = True
+    new_id = np.cumsum(used) - 1
+    return v[used], new_id[f]
+
+
+def flip_edges(v: Points, f: np.ndarray) -> np.ndarray:
+    """Flip edges that bring the four vertices involved closer to valence 6 (one sweep)."""
+    edges, ef = _edges(f)
+    val = np.bincount(edges.ravel(), minlength=len(v))
+    fn = _normals(v, f)
+    existing = set(map(tuple, edges.tolist()))
+    used = np.zeros(len(f), bool)
+    f = f.copy()
+    for e in range(len(edges)):
+        f1, f2 = ef[e]
+        if used[f1] or used[f2]:
+            continue
+        a, b = (int(x) for x in edges[e])
+        if not _oriented(f[f1], a, b):
+            f1, f2 = f2, f1
+        c, d = _opposite(f[f1], a, b), _opposite(f[f2], a, b)
+        if (min(c, d), max(c, d)) in existing or val[a] <= 4 or val[b] <= 4:
+            continue
+        before = sum(abs(val[x] - 6) for x in (a, b, c, d))
+        after = abs(val[a] - 7) + abs(val[b] - 7) + abs(val[c] - 5) + abs(val[d] - 5)
+        if after >= before:
+            continue
+        if fn[f1] @ fn[f2] < 0.7:
+            continue  # only flip across nearly flat edges: keeps the shape and avoids folds
+        t1, t2 = np.array([c, d, b]), np.array([d, c, a])  # a->b->c and b->a->d become c->d->b, d->c->a
+        n1 = np.cross(v[t1[1]] - v[t1[0]], v[t1[2]] - v[t1[0]])
+        n2 = np.cross(v[t2[1]] - v[t2[0]], v[t2[2]] - v[t2[0]])
+        ref = fn[f1] + fn[f2]
+        if n1 @ ref <= 0.5 * np.linalg.norm(n1) * np.linalg.norm(ref) or \
+           n2 @ ref <= 0.5 * np.linalg.norm(n2) * np.linalg.norm(ref):
+            continue
+        f[f1], f[f2] = t1, t2
+        used[f1] = used[f2] = True
+        existing.discard((a, b))
+        existing.add((min(c, d), max(c, d)))
+        val[a] -= 1
+        val[b] -= 1
+        val[c] += 1
+        val[d] += 1
+    return f
+
+
+def relax(v: Points, f: np.ndarray, normal: Callable[[Points], np.ndarray], step: float = 0.5) -> Points:
+    """Move each vertex toward the area-weighted centroid of its one-ring, within its tangent plane."""
+    tri = v[f]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    cen = tri.mean(axis=1)
+    acc = np.zeros_like(v)
+    wsum = np.zeros(len(v))
+    for k in range(3):
+        np.add.at(acc, f[:, k], area[:, None] * cen)
+        np.add.at(wsum, f[:, k], area)
+    target = acc / wsum[:, None]
+    n = normal(v)
+    delta = target - v
+    delta -= np.sum(delta * n, axis=1, keepdims=True) * n
+    new = v + step * delta
+    # Undo moves that would flip a face.
+    n_old = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    t2 = new[f]
+    n_new = np.cross(t2[:, 1] - t2[:, 0], t2[:, 2] - t2[:, 0])
+    bad = np.sum(n_old * n_new, axis=1) <= 0.3 * np.linalg.norm(n_old, axis=1) * np.linalg.norm(n_new, axis=1)
+    new[np.unique(f[bad])] = v[np.unique(f[bad])]
+    return new
+
+
+def remesh(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray], project: Callable[[Points], Points],
+           normal: Callable[[Points], np.ndarray], iters: int = 8) -> tuple[Points, np.ndarray]:
+    """Remesh (v, f) toward edge lengths ``h(x)`` with vertices on the surface ``project`` maps onto.
+
+    Args:
+        h: target edge length at points (N,3) -> (N,) metres.
+        project: points (N,3) -> nearby points on the surface.
+        normal: points (N,3) -> unit outward normals (N,3).
+    """
+    v = project(v)
+    for _ in range(iters):
+        v, f = split_long_edges(v, f, h)
+        v = project(v)
+        v, f = collapse_short_edges(v, f, h)
+        f = flip_edges(v, f)
+        for _ in range(2):
+            v = project(relax(v, f, normal))
+    return v, f

@@ -1,0 +1,70 @@
+"""The render plan: sample index ranges per split cut into shards (``manifests/render_plan.json``).
+
+The plan depends only on the sample counts and the shard size, and a sample's content
+only on (seed, split, index), so any machine can render any shard and get the same
+files. The plan is written once; a config that disagrees with an existing plan is an
+error (shards already rendered would no longer line up).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from obman_gen.atomic import write_json
+
+FORMAT = "obman-gen render plan v1"
+
+
+@dataclass(frozen=True)
+class Shard:
+    shard: int
+    split: str
+    start: int
+    stop: int
+
+    def indices(self) -> range:
+        return range(self.start, self.stop)
+
+
+class PlanError(ValueError):
+    pass
+
+
+def make_plan(counts: dict[str, int], shard_size: int, base_seed: int) -> dict:
+    shards, k = [], 0
+    for split in ("train", "val", "test"):
+        for start in range(0, counts.get(split, 0), shard_size):
+            shards.append({"shard": k, "split": split, "start": start, "stop": min(start + shard_size, counts[split])})
+            k += 1
+    return {"format": FORMAT, "base_seed": base_seed, "counts": counts, "shard_size": shard_size, "shards": shards}
+
+
+def plan_from_config(cfg) -> dict:
+    r = cfg.render
+    return make_plan({"train": r.n_train, "val": r.n_val, "test": r.n_test}, r.shard_size, cfg.seed)
+
+
+def plan_hash(plan: dict) -> str:
+    return hashlib.sha256(json.dumps(plan, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_or_create_plan(cfg, path: str | Path | None = None) -> dict:
+    path = Path(path or Path(cfg.paths.manifests_dir) / "render_plan.json")
+    wanted = plan_from_config(cfg)
+    if path.is_file():
+        plan = json.loads(path.read_text())
+        if plan != wanted:
+            raise PlanError(
+                f"{path}: the render plan on disk (counts {plan.get('counts')}, shard size {plan.get('shard_size')}, "
+                f"seed {plan.get('base_seed')}) differs from the configuration (counts {wanted['counts']}, shard size "
+                f"{wanted['shard_size']}, seed {wanted['base_seed']}); restore the settings, or delete the plan "
+                f"(and the rendered dataset) to start a new one")
+        return plan
+    write_json(path, wanted)
+    return wanted
+
+
+def shards_of(plan: dict) -> list[Shard]:
+    return [Shard(**s) for s in plan["shards"]]
