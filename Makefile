@@ -12,7 +12,7 @@ CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,
 APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
             libglvnd0 libxext6 libxcb1 libxau6 libxdmcp6 libbsd0
 
-.PHONY: setup apt demo test assets hand sheets grasps contact-zones bench clean
+.PHONY: setup apt demo test assets hand sheets grasps contact-zones render verify bench clean
 
 setup: $(STAMP)
 
@@ -53,6 +53,13 @@ grasps: setup
 
 contact-zones: setup
 	$(CLI) contact-zones
+
+# make render SHARD=n renders shard n of manifests/render_plan.json; without SHARD, all shards.
+render: setup
+	$(CLI) render $(if $(SHARD),--shard $(SHARD))
+
+verify: setup
+	$(CLI) verify
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -152,12 +152,38 @@ def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
+    from render.plan import load_or_create_plan, shards_of
+    from render.shard import render_shard
+
+    plan = load_or_create_plan(cfg)
+    ids = [args.shard] if args.shard is not None else [s.shard for s in shards_of(plan)]
+    failed = 0
+    for k in ids:
+        failed += len(render_shard(cfg, k, in_process=args.in_process).failed)
+    return 1 if failed else 0
+
+
+def cmd_verify(cfg: Config, args: argparse.Namespace) -> int:
+    from obman_gen.dataset.verify import verify_dataset
+
+    rep = verify_dataset(args.dataset or cfg.paths.out_dir, hand=_hand(cfg), check_every=args.every)
+    for p in rep.problems[:200]:
+        print(f"  {p}")
+    total = sum(rep.samples.values())
+    print(f"verify: {total} samples ({', '.join(f'{k} {v}' for k, v in rep.samples.items())}); "
+          f"{len(rep.problems)} problems")
+    return 0 if rep.ok and total else 1
+
+
 COMMANDS = {
     "config": (cmd_config, "print the resolved configuration as TOML"),
     "hand": (cmd_hand, "build (embedded) or check (MANO) the hand model and write its files"),
     "assets": (cmd_assets, "hand model files + the object manifest (manifests/objects.jsonl)"),
     "grasps": (cmd_grasps, "plan grasps for the objects of the manifest (manifests/grasps/)"),
     "contact-zones": (cmd_contact_zones, "hand contact zones over the kept grasps (manifests/contact_zones.json)"),
+    "render": (cmd_render, "render shard n of the plan (all shards without --shard)"),
+    "verify": (cmd_verify, "check a rendered dataset against the ObMan contract"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
@@ -173,6 +199,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp = sub.add_parser(name, help=help_text)
         if name in ("hand", "sheets", "demo", "contact-zones"):
             sp.add_argument("--out", help="output folder (default from the config)")
+        if name == "render":
+            sp.add_argument("--shard", type=int, help="shard id (default: every shard in turn)")
+            sp.add_argument("--in-process", action="store_true", help="render in this process (no worker recycling)")
+        if name == "verify":
+            sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
+            sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")
         if name == "grasps":
             sp.add_argument("--jobs", type=int, default=0, help="worker processes (default grasps.jobs)")
             sp.add_argument("--split", choices=("train", "val", "test"))

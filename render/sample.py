@@ -1,0 +1,113 @@
+"""Render one sample index: sample a scene, render HO/O/H, filter, write — retrying with the
+next attempt seed until the sample passes the visibility filter."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from obman_gen.backgrounds import library_from_config
+from obman_gen.config import Config
+from obman_gen.dataset.layout import object_dir
+from obman_gen.dataset.meta import build_meta
+from obman_gen.dataset.writer import encode_sample_files, write_object_model, write_sample
+from obman_gen.hand import load_hand_model
+from obman_gen.objects.library import ObjectLibrary
+from obman_gen.scene import Camera
+from obman_gen.seeding import derive_rng, derive_seed
+from render.filters import hand_pixels, visibility
+from render.sampling import GraspIndex, SceneSampler
+
+
+def object_sample_id(object_id: str, record: dict) -> str:
+    """ShapeNet objects keep their model id; procedural ones get 'procedural-<category>-<n>'."""
+    if record.get("source") == "shapenet":
+        return object_id.split("/")[-1]
+    return object_id.replace("/", "-")
+
+
+class RejectedAll(RuntimeError):
+    pass
+
+
+class SampleRenderer:
+    """Everything one worker needs for one split: hand, objects, grasps, backgrounds, engine."""
+
+    def __init__(self, cfg: Config, split: str):
+        from render.engine import BlenderEngine
+
+        self.cfg, self.split = cfg, split
+        r = cfg.render
+        self.out = Path(cfg.paths.out_dir)
+        self.model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None,
+                                     cache_dir=cfg.paths.cache_dir or None)
+        manifests = Path(cfg.paths.manifests_dir)
+        self.lib = ObjectLibrary(manifests / "objects.jsonl")
+        self.grasps = GraspIndex(self.lib, manifests / "grasps", self.model, split)
+        scale = r.width / 256.0
+        self.camera = Camera(width=r.width, height=r.height, focal=480.0 * scale, cx=r.width / 2, cy=r.height / 2)
+        self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
+                                    self.camera, (r.z_min, r.z_max))
+        self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
+                                    device=r.device, threads=r.threads)
+
+    def close(self) -> None:
+        self.engine.close()
+
+    def render_index(self, index: int) -> dict[str, Any]:
+        r, stage = self.cfg.render, f"render/{self.split}"
+        rejected: list[dict] = []
+        render_s = 0.0
+        for attempt in range(r.max_attempts):
+            rng = derive_rng(self.cfg.seed, stage, index, attempt)
+            seed = derive_seed(self.cfg.seed, stage, index, attempt)
+            s = self.sampler.sample(rng, seed)
+            views = self.engine.render(s.scene, views=("HO",))
+            render_s += views["HO"].render_seconds
+            if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
+                rejected.append({"attempt": attempt, "reason": "hand_pixels"})
+                continue
+            views.update(self.engine.render(s.scene, views=("O",)))
+            render_s += views["O"].render_seconds
+            vis = visibility(views["HO"].labels, views["O"].labels)
+            reason = vis.reject_reason(r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
+            if reason:
+                rejected.append({"attempt": attempt, "reason": reason})
+                continue
+            views.update(self.engine.render(s.scene, views=("H",)))
+            render_s += views["H"].render_seconds
+            self._write(index, attempt, seed, s, views, vis, rejected)
+            return {"attempt": attempt, "rejected": rejected, "render_seconds": render_s}
+        raise RejectedAll(f"sample {index}: all {r.max_attempts} attempts rejected "
+                          f"({', '.join(x['reason'] for x in rejected[-5:])} ...)")
+
+    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected) -> None:
+        a = s.annotations
+        rec = self.lib.record(a["object_id"])
+        sample_id = object_sample_id(a["object_id"], rec)
+        mesh = self.lib.load(a["object_id"])
+        # ShapeNet convention for the dataset's model_normalized: unit bounding-box diagonal
+        # (ShapeNet models keep their own normalised coordinates, scale = the manifest's factor).
+        obj_scale = float(rec["scale"]) if rec.get("source") == "shapenet" else float(np.linalg.norm(mesh.extents))
+        obj_path = write_object_model(self.out, rec["synset"], sample_id, mesh.vertices, mesh.faces, obj_scale,
+                                      mesh.metadata.get("vt"), mesh.metadata.get("ft"), seed=self.cfg.seed)
+        files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
+        g = a["grasp"]
+        meta = build_meta(
+            model=self.model, camera=self.camera, verts=s.hand_verts, keypoints=s.hand_keypoints,
+            hand_pose=a["hand_pose_cam"], hand_trans=a["hand_trans_cam"], obj_to_cam=s.obj_transform,
+            obj_scale=obj_scale, class_id=rec["synset"], sample_id=sample_id,
+            obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
+            extras={
+                "obj_texture": None, "body_tex": None, "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
+                "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
+                "pose": a["hand_pose_cam"].astype(np.float32),
+                "object_id": a["object_id"], "grasp_index": a["grasp_index"], "category": rec["category"],
+                "split": self.split, "sample_index": index, "attempt": attempt, "seed": seed,
+                "base_seed": self.cfg.seed, "rejected_attempts": rejected, "hand_pixels": vis.hand_pixels,
+                "obj_pixels": vis.obj_pixels_o, "background_errors": a["bg_errors"],
+            },
+        )
+        write_sample(self.out, self.split, index, files, meta)
