@@ -150,11 +150,11 @@ class SceneSampler:
         T[:3, :3], T[:3, 3] = R, t
         hand_cam, kp_cam, obj_cam = to_cam(hv), to_cam(kp), to_cam(obj_v)
         # The same hand as a camera-frame MANO pose: LBS rotates about the rest wrist J0, so
-        # x_cam = R·R_g·(v − J0) + J0 + [R·(J0 + trans − root) + t − J0].
+        # x_cam = R·x + t = R·R_g·(v − J0) + J0 + [R·(J0 + trans) + t − J0].
         J0 = self.model.rest_joints[0]
         R_g = Rotation.from_rotvec(pose[:3]).as_matrix()
         pose_cam = np.concatenate([Rotation.from_matrix(R @ R_g).as_rotvec(), pose[3:]])
-        trans_cam = R @ (J0 + trans - root) + t - J0
+        trans_cam = R @ (J0 + trans) + t - J0
 
         hand_mats = hand_materials(rng, self.model.side)
         obj_mats, obj_face_mat = object_materials(rng, mesh)

@@ -59,6 +59,10 @@ def record_path(out: Path, shard: int) -> Path:
 
 def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue) -> None:
     """Child process: render ``indices`` of one shard, reporting each sample to the parent."""
+    import sys
+
+    # A parent that imported bpy passes bpy's script folders on sys.path; they shadow the real module.
+    sys.path[:] = [p for p in sys.path if "bpy" not in Path(p).parts]
     try:
         from render.sample import SampleRenderer
 
@@ -197,11 +201,12 @@ def _prepare_dataset_dir(cfg: Config, out: Path, plan: dict) -> None:
     card = out / "dataset_card.json"
     if not card.is_file():
         import platform
+        from importlib.metadata import version
 
-        import bpy  # noqa: F401  (version only; the runner already needs it)
-
+        # bpy's version from its metadata: importing bpy here would put its script folders on
+        # sys.path, which spawned workers inherit (and then cannot import bpy).
         write_json(card, {
-            "format": "ObMan layout (obman-gen)", "obman_gen_version": __version__, "blender": bpy.app.version_string,
+            "format": "ObMan layout (obman-gen)", "obman_gen_version": __version__, "bpy": version("bpy"),
             "python": platform.python_version(), "base_seed": cfg.seed, "plan": {k: plan[k] for k in ("counts", "shard_size")},
             "plan_hash": plan_hash(plan), "hand": cfg.hand.side,
             "camera": {"width": cfg.render.width, "height": cfg.render.height, "focal_px": 480.0 * cfg.render.width / 256},

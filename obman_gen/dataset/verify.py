@@ -110,6 +110,23 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     obj_pkl = root / Path(meta["obj_path"]).with_suffix(".pkl")
     if not obj_pkl.is_file():
         probs.append(f"{where}: object model {obj_pkl} missing")
+        return probs
+    # The object model, moved by affine_transform, must project onto the object's pixels in O.
+    with open(obj_pkl, "rb") as fh:
+        import pickle
+
+        v = pickle.load(fh, encoding="latin1")["vertices"].astype(np.float64)
+    A = np.asarray(meta["affine_transform"], np.float64)
+    cam = (v @ A[:3, :3].T + A[:3, 3]) * np.array([1.0, -1.0, -1.0])
+    pix = cam @ K.T
+    pix = np.rint(pix[:, :2] / pix[:, 2:]).astype(int)
+    hgt, wid = o.shape
+    inside = (pix[:, 0] >= 0) & (pix[:, 0] < wid) & (pix[:, 1] >= 0) & (pix[:, 1] < hgt)
+    mask = cv2.dilate((o == 100).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    on = mask[pix[inside, 1], pix[inside, 0]].mean() if inside.any() else 0.0
+    if on < 0.95:
+        probs.append(f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
+                     f"the object's pixels")
     return probs
 
 

@@ -144,3 +144,42 @@ def contact_zones_sheet(model: HandModel, share: np.ndarray, zones: list[np.ndar
     draw_meshes(axes[3], [MeshLayer(v, faces, face_zone)], back_view, "zones, back")
     fig.tight_layout()
     return _save(fig, out_path)
+
+
+def samples_sheet(root: str | os.PathLike, out_path: str | os.PathLike, split: str = "train",
+                  max_samples: int = 16) -> Path:
+    """Rows of HO / H / O / segmentation (HO) / depth (HO) with the 2-D keypoints drawn on HO."""
+    import cv2
+
+    from obman_gen.dataset.layout import sample_paths
+    from obman_gen.dataset.writer import read_meta
+
+    root = Path(root)
+    metas = sorted((root / split / "meta").glob("*.pkl"))[:max_samples]
+    cols = ("HO + keypoints", "H", "O", "segm HO", "depth HO")
+    fig, axes = plt.subplots(max(len(metas), 1), len(cols), figsize=(2.0 * len(cols), 2.0 * max(len(metas), 1)),
+                             squeeze=False)
+    seg_cmap = plt.get_cmap("tab20")
+    for row, mp in enumerate(metas):
+        i = int(mp.stem)
+        p = sample_paths(root, split, i)
+        meta = read_meta(mp)
+        imgs = [cv2.cvtColor(cv2.imread(str(p[k])), cv2.COLOR_BGR2RGB) for k in ("rgb", "rgb_hand", "rgb_obj")]
+        segm = cv2.imread(str(p["segm"]))[..., 0]
+        depth = cv2.imread(str(p["depth"]))[..., 0]
+        seg_rgb = np.zeros(segm.shape + (3,))
+        for lab in np.unique(segm):
+            if lab:
+                seg_rgb[segm == lab] = seg_cmap((int(lab) % 20) / 20)[:3]
+        panels = imgs + [seg_rgb, np.where(depth > 0, 255 - depth, 0)]
+        for col, (ax, img) in enumerate(zip(axes[row], panels)):
+            ax.imshow(img, cmap="gray" if col == 4 else None)
+            ax.axis("off")
+            if row == 0:
+                ax.set_title(cols[col], fontsize=7)
+        kp = np.asarray(meta["coords_2d"])
+        for chain in ((0, 1, 2, 3, 4), (0, 5, 6, 7, 8), (0, 9, 10, 11, 12), (0, 13, 14, 15, 16), (0, 17, 18, 19, 20)):
+            axes[row, 0].plot(kp[list(chain), 0], kp[list(chain), 1], "-", lw=0.7)
+        axes[row, 0].text(2, 12, f"{i} {meta.get('category', '')}", fontsize=6, color="w")
+    fig.tight_layout()
+    return _save(fig, out_path)
