@@ -51,19 +51,23 @@ def plan_hash(plan: dict) -> str:
 
 
 def load_or_create_plan(cfg, path: str | Path | None = None) -> dict:
+    """The plan of the configuration, written to ``manifests/render_plan.json`` for people and
+    cluster scripts. The dataset folder records the plan it was started with (its card); a
+    configuration whose plan differs is refused there (see :func:`check_dataset_plan`)."""
     path = Path(path or Path(cfg.paths.manifests_dir) / "render_plan.json")
     wanted = plan_from_config(cfg)
-    if path.is_file():
-        plan = json.loads(path.read_text())
-        if plan != wanted:
-            raise PlanError(
-                f"{path}: the render plan on disk (counts {plan.get('counts')}, shard size {plan.get('shard_size')}, "
-                f"seed {plan.get('base_seed')}) differs from the configuration (counts {wanted['counts']}, shard size "
-                f"{wanted['shard_size']}, seed {wanted['base_seed']}); restore the settings, or delete the plan "
-                f"(and the rendered dataset) to start a new one")
-        return plan
-    write_json(path, wanted)
+    if not path.is_file() or json.loads(path.read_text()) != wanted:
+        write_json(path, wanted)
     return wanted
+
+
+def check_dataset_plan(card: dict, plan: dict, card_path: str | Path) -> None:
+    if card.get("plan_hash") != plan_hash(plan):
+        raise PlanError(
+            f"{card_path}: this dataset was started with another render plan (counts {card.get('plan', {}).get('counts')}, "
+            f"shard size {card.get('plan', {}).get('shard_size')}, seed {card.get('base_seed')}) than the configuration's "
+            f"(counts {plan['counts']}, shard size {plan['shard_size']}, seed {plan['base_seed']}); restore the settings, "
+            f"or render into a new paths.out_dir")
 
 
 def shards_of(plan: dict) -> list[Shard]:

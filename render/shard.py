@@ -199,7 +199,11 @@ def _prepare_dataset_dir(cfg: Config, out: Path, plan: dict) -> None:
     if not (out / "hand_model").is_dir():
         export_hand(cfg, out / "hand_model")
     card = out / "dataset_card.json"
-    if not card.is_file():
+    if card.is_file():
+        from render.plan import check_dataset_plan
+
+        check_dataset_plan(json.loads(card.read_text()), plan, card)
+    else:
         import platform
         from importlib.metadata import version
 

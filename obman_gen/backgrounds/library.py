@@ -1,7 +1,7 @@
 """The background library: weighted sources, deterministic sampling and cropping to the image size."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -19,13 +19,15 @@ from obman_gen.backgrounds.sources import (
 class BackgroundLibrary:
     sources: list  # objects with ids(split), load(key), path_of(key), name
     weights: list[float]
+    _bad: dict[str, str] = field(default_factory=dict)  # path -> error, remembered for the run
 
     def sample(self, rng: np.random.Generator, split: str, width: int = 256, height: int = 256,
-               max_tries: int = 5) -> tuple[np.ndarray, str, list[str]]:
+               max_tries: int = 50) -> tuple[np.ndarray, str, list[str]]:
         """A random background of ``split`` cropped and resized to (height, width, 3) uint8.
 
-        A corrupt image is skipped (up to ``max_tries`` draws) and reported in the third
-        return value, so one bad file does not stop a shard.
+        A corrupt image is skipped (the next draw from the same ``rng`` is taken, so the
+        result does not depend on what was drawn before) and reported in the third return
+        value, so a bad file does not stop a shard. Known-bad files are not re-read.
         """
         errors: list[str] = []
         w = np.asarray([wt if src.ids(split) else 0.0 for src, wt in zip(self.sources, self.weights)], dtype=float)
@@ -36,9 +38,14 @@ class BackgroundLibrary:
             src = self.sources[int(rng.choice(len(self.sources), p=w / w.sum()))]
             ids = src.ids(split)
             key = ids[int(rng.integers(len(ids)))]
+            path = src.path_of(key)
+            if path in self._bad:
+                errors.append(self._bad[path])
+                continue
             try:
                 img = src.load(key)
             except BackgroundError as exc:
+                self._bad[path] = str(exc)
                 errors.append(str(exc))
                 continue
             return random_crop(img, rng, width, height), src.path_of(key), errors

@@ -1,0 +1,190 @@
+"""The render pipeline end to end with real Blender renders at tiny sizes: sampling, filters,
+writer, shards, resume after a kill, bad inputs, verify."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from grasp_planner.planner import PlannerParams
+from grasp_planner.run import plan_manifest
+from obman_gen.config import load_config
+from obman_gen.dataset.layout import sample_paths
+from obman_gen.dataset.verify import verify_dataset
+from obman_gen.dataset.writer import read_meta
+from obman_gen.objects.manifest import build_object_manifest
+
+pytestmark = pytest.mark.timeout(600)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory, hand_model):
+    """A manifest with two train objects and their planned grasps."""
+    root = tmp_path_factory.mktemp("pipeline")
+    man = root / "manifests"
+    build_object_manifest(out_dir=man, mesh_dir=root / "meshes", base_seed=0, per_category=3,
+                          categories=("can", "bottle"), split_fractions=(1.0, 0.0, 0.0), verbose=False)
+    p = PlannerParams(simulate=False)
+    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
+    lib_ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
+    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=lib_ids, params=p)
+    return root
+
+
+def _cfg(root: Path, out: Path, n: int = 3, extra: tuple[str, ...] = ()):
+    return load_config(None, [
+        f"paths.manifests_dir={json.dumps(str(root / 'manifests'))}", f"paths.out_dir={json.dumps(str(out))}",
+        f"render.n_train={n}", "render.n_val=0", "render.n_test=0", f"render.shard_size={n}",
+        "render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
+        "render.min_hand_pixels=12", "render.min_obj_pixels=12", *extra,
+    ])
+
+
+def _render(cfg, in_process=True):
+    from render.shard import render_shard
+
+    return render_shard(cfg, 0, progress=False, in_process=in_process)
+
+
+def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):
+    out = tmp_path / "ds"
+    summary = _render(_cfg(planned, out))
+    assert summary.rendered == 3 and not summary.failed
+    rep = verify_dataset(out, hand=hand_model)
+    assert rep.ok, rep.problems
+    assert rep.samples == {"train": 3}
+    meta = read_meta(sample_paths(out, "train", 0)["meta"])
+    assert meta["side"] == "right" and meta["verts_3d"].shape == (hand_model.n_verts, 3)
+    segm = cv2.imread(str(sample_paths(out, "train", 0)["segm"]))
+    assert set(np.unique(segm[..., 0])) <= {0, 22, 24, 100} and (segm[..., 0] == 100).any()
+    assert not (segm[..., 1] == 100).any() and not np.isin(segm[..., 2], [22, 24]).any()
+    assert (out / "shards" / "shard_0000.json").is_file()
+    assert (out / "hand_model" / "EMBEDDED_RIGHT.pkl").is_file()
+    assert (out / meta["obj_path"]).is_file() and (out / meta["obj_path"]).parent.joinpath("surface_points.pkl").is_file()
+
+
+def test_same_index_same_content(planned, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _render(_cfg(planned, a, n=2))
+    _render(_cfg(planned, b, n=2))
+    for i in range(2):
+        ma, mb = read_meta(sample_paths(a, "train", i)["meta"]), read_meta(sample_paths(b, "train", i)["meta"])
+        assert ma["seed"] == mb["seed"] and ma["object_id"] == mb["object_id"]
+        np.testing.assert_array_equal(ma["coords_3d"], mb["coords_3d"])
+        np.testing.assert_array_equal(ma["affine_transform"], mb["affine_transform"])
+        la = cv2.imread(str(sample_paths(a, "train", i)["segm"]))
+        lb = cv2.imread(str(sample_paths(b, "train", i)["segm"]))
+        np.testing.assert_array_equal(la, lb)
+    # Different indices differ.
+    m0, m1 = (read_meta(sample_paths(a, "train", i)["meta"]) for i in (0, 1))
+    assert not np.array_equal(m0["coords_3d"], m1["coords_3d"])
+
+
+def test_resume_redoes_only_missing_samples(planned, tmp_path):
+    out = tmp_path / "ds"
+    cfg = _cfg(planned, out)
+    _render(cfg)
+    p1 = sample_paths(out, "train", 1)
+    before = {k: v.read_bytes() for k, v in p1.items() if k != "meta"}
+    keep_mtime = sample_paths(out, "train", 0)["meta"].stat().st_mtime_ns
+    p1["meta"].unlink()  # sample 1 now looks half-written (images present, no meta)
+    p1["rgb"].write_bytes(b"garbage")
+    s = _render(cfg)
+    assert s.rendered == 1 and s.resumed == 2
+    assert sample_paths(out, "train", 0)["meta"].stat().st_mtime_ns == keep_mtime
+    assert p1["segm"].read_bytes() == before["segm"]
+    assert verify_dataset(out).ok
+
+
+def test_killed_shard_resumes_without_corruption(planned, tmp_path):
+    """Kill a real `obman-gen render` mid-shard, run it again: exact counts, verify passes."""
+    out = tmp_path / "ds"
+    n = 5
+    sets = [f"--set=paths.manifests_dir={json.dumps(str(planned / 'manifests'))}", f"--set=paths.out_dir={json.dumps(str(out))}",
+            f"--set=render.n_train={n}", "--set=render.n_val=0", "--set=render.n_test=0", f"--set=render.shard_size={n}",
+            "--set=render.width=48", "--set=render.height=48", "--set=render.cycles_samples=1",
+            "--set=render.denoise=false", "--set=render.min_hand_pixels=12", "--set=render.min_obj_pixels=12",
+            "--set=render.recycle_every=2"]
+    cmd = [sys.executable, "-m", "obman_gen.cli", *sets, "render", "--shard", "0"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    meta_dir = out / "train" / "meta"
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list(meta_dir.glob("*.pkl")) if meta_dir.is_dir() else []) < 1:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before = len(list(meta_dir.glob("*.pkl")))
+    assert 1 <= done_before < n
+    assert not (out / "shards" / "shard_0000.json").exists()
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert f"{n - done_before} rendered" in res.stdout
+    rep = verify_dataset(out)
+    assert rep.ok, rep.problems
+    assert rep.samples == {"train": n}
+    assert json.loads((out / "shards" / "shard_0000.json").read_text())["n_samples"] == n
+
+
+def test_corrupt_backgrounds_are_skipped_and_named(planned, tmp_path):
+    bg = tmp_path / "bgs"
+    bg.mkdir()
+    for k in range(3):
+        (bg / f"broken{k}.jpg").write_bytes(b"not a jpeg")
+    cv2.imwrite(str(bg / "good.png"), np.full((64, 64, 3), 90, np.uint8))
+    out = tmp_path / "ds"
+    # Every image goes to one split so the broken ones are drawn.
+    cfg = _cfg(planned, out, n=3, extra=(f"paths.backgrounds_dir={json.dumps(str(bg))}",))
+    from obman_gen.backgrounds import sources
+
+    orig = sources.split_of
+    sources.split_of = lambda key, fractions=(1.0, 0.0, 0.0): "train"
+    try:
+        s = _render(cfg)
+    finally:
+        sources.split_of = orig
+    assert s.rendered == 3 and not s.failed
+    errors = [e for i in range(3) for e in read_meta(sample_paths(out, "train", i)["meta"])["background_errors"]]
+    assert errors and all("broken" in e and "not a decodable image" in e for e in errors)
+
+
+def test_missing_grasp_file_is_reported_and_other_objects_used(planned, tmp_path):
+    root = tmp_path / "copy"
+    shutil.copytree(planned / "manifests", root / "manifests")
+    os.symlink(planned / "meshes", root / "meshes")
+    files = sorted((root / "manifests" / "grasps").rglob("*.json"))
+    files[0].unlink()
+    out = tmp_path / "ds"
+    s = _render(_cfg(root, out, n=2))
+    assert s.rendered == 2
+    used = {read_meta(sample_paths(out, "train", i)["meta"])["object_id"] for i in range(2)}
+    assert files[0].stem not in {u.split("/")[-1] for u in used}
+    for f in files[1:]:
+        f.unlink()
+    from grasp_planner.grasp_file import GraspFileError
+    from render.shard import render_shard
+
+    with pytest.raises(GraspFileError, match="make grasps"):
+        render_shard(_cfg(root, tmp_path / "ds2", n=2), 0, progress=False, in_process=True)
+
+
+def test_verify_catches_tampering(planned, tmp_path):
+    import pickle
+
+    out = tmp_path / "ds"
+    _render(_cfg(planned, out, n=2))
+    p = sample_paths(out, "train", 1)["meta"]
+    meta = read_meta(p)
+    meta["coords_2d"] = meta["coords_2d"] + 3.0
+    p.write_bytes(pickle.dumps(meta, protocol=2))
+    rep = verify_dataset(out)
+    msgs = " ".join(rep.problems)
+    assert "coords_2d differs" in msgs and "changed since the shard completed" in msgs
