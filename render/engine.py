@@ -1,0 +1,269 @@
+"""The Blender/Cycles engine that realises a :class:`obman_gen.scene.SceneDescription`.
+
+Usage::
+
+    engine = BlenderEngine(width=256, height=256, samples=8)
+    views = engine.render(scene)          # {"HO": RenderedView, "H": ..., "O": ...}
+    views["HO"].rgb, views["HO"].labels, views["HO"].depth
+    engine.close()
+
+The scene is built once per engine and updated per sample: meshes by ``foreach_set``
+(rebuilt only when their faces change), materials reused by name, textures and the
+environment image rewritten in place. Each view is one Cycles render writing RGB, Depth
+and Material Index into one multilayer EXR on a temporary directory (tmpfs when
+available), read back with OpenEXR. Importing this module imports bpy.
+"""
+from __future__ import annotations
+
+import contextlib
+import itertools
+import os
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import bpy
+
+from obman_gen.scene import HIDDEN_IN_VIEW, ROLES, VIEWS, SceneDescription
+
+from .blender_scene import configure_device, create_scene, set_camera
+from .exr import read_passes
+from .lighting import WorldLighting
+from .materials import MaterialCache
+from .meshes import MeshCache
+
+_ids = itertools.count()
+
+
+@dataclass
+class RenderedView:
+    """One rendered view. Pixel (i, j): row i from the top, column j from the left."""
+
+    rgb: np.ndarray  # (H,W,3) uint8 sRGB: the render alpha-composited over scene.background (black if None)
+    alpha: np.ndarray  # (H,W) float32 in [0,1], coverage of the meshes shown in this view
+    depth: np.ndarray  # (H,W) float32 planar camera-z distance (m, positive), np.inf on background
+    labels: np.ndarray  # (H,W) uint8 material pass_index (= MaterialSpec.label) of the visible surface, 0 background
+    render_seconds: float  # wall time inside bpy.ops.render.render
+
+
+def srgb_to_linear(x: np.ndarray) -> np.ndarray:
+    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def composite(rgba_linear: np.ndarray, background: np.ndarray | None) -> np.ndarray:
+    """Premultiplied linear RGBA (H,W,4) over an sRGB uint8 background (H,W,3) -> sRGB uint8 (H,W,3).
+
+    Compositing happens in linear light; a background of the wrong size is resized (area filter).
+    """
+    h, w = rgba_linear.shape[:2]
+    c = rgba_linear[..., :3].astype(np.float64)
+    a = np.clip(rgba_linear[..., 3:4].astype(np.float64), 0.0, 1.0)
+    if background is not None:
+        bg = np.asarray(background)
+        if bg.ndim == 2:
+            bg = np.repeat(bg[..., None], 3, axis=2)
+        bg = bg[..., :3]
+        if bg.shape[:2] != (h, w):
+            import cv2
+
+            bg = cv2.resize(bg, (w, h), interpolation=cv2.INTER_AREA)
+        c = c + (1.0 - a) * srgb_to_linear(bg.astype(np.float64) / 255.0)
+    return np.rint(linear_to_srgb(c) * 255.0).astype(np.uint8)
+
+
+@contextlib.contextmanager
+def _captured_fds(enabled: bool):
+    """Send C-level stdout/stderr (Blender's "Saved: ..." lines) to a temp file; yields a reader of it."""
+    if not enabled:
+        yield lambda: ""
+        return
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:
+            pass
+    with tempfile.TemporaryFile(mode="w+b") as log:
+        saved = [os.dup(1), os.dup(2)]
+        try:
+            os.dup2(log.fileno(), 1)
+            os.dup2(log.fileno(), 2)
+            yield lambda: (log.seek(0), log.read().decode(errors="replace"))[1]
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def _default_tmp_dir() -> str:
+    base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+    return tempfile.mkdtemp(prefix="obman_render_", dir=base)
+
+
+def _material_signature(m) -> tuple:
+    tex = None if m.texture is None else (m.texture.shape, id(m.texture))
+    return (tuple(m.base_color), tex, m.roughness, m.metallic, m.specular, m.transmission, m.subsurface, m.label)
+
+
+class BlenderEngine:
+    """Renders SceneDescriptions with Cycles; one engine owns one bpy scene.
+
+    Args:
+        width, height: default resolution (each scene's ``camera.width/height`` wins).
+        samples: Cycles samples per pixel (8 + fast OpenImageDenoise ~ 45 dB vs a 1024-sample reference).
+        denoise: OpenImageDenoise with the FAST prefilter.
+        device: 'CPU' (default) or a GPU backend ('CUDA', 'OPTIX', ...); a missing GPU raises RuntimeError.
+        tmp_dir: where the per-view EXR files go (default: a fresh directory on /dev/shm when writable).
+        threads: CPU render threads, 0 = all cores.
+        purge_every: call ``bpy.data.orphans_purge`` every this many samples (memory stays flat).
+        quiet: keep Blender's per-render log lines off stdout/stderr (shown in the error if a render fails).
+    """
+
+    def __init__(self, width: int = 256, height: int = 256, samples: int = 8, denoise: bool = True,
+                 device: str = "CPU", tmp_dir: str | None = None, threads: int = 0, purge_every: int = 50,
+                 quiet: bool = True):
+        self.width, self.height = int(width), int(height)
+        self.samples, self.denoise, self.device = int(samples), bool(denoise), device
+        self.purge_every = int(purge_every)
+        self.quiet = bool(quiet)
+        self.name = f"obman_gen_{os.getpid()}_{next(_ids)}"
+        self._own_tmp = tmp_dir is None
+        self.tmp_dir = _default_tmp_dir() if tmp_dir is None else tmp_dir
+        os.makedirs(self.tmp_dir, exist_ok=True)
+        self.scene = create_scene(self.name, self.width, self.height, self.samples, self.denoise, threads)
+        try:
+            self.devices = configure_device(self.scene, device)
+        except Exception:
+            bpy.data.scenes.remove(self.scene)
+            raise
+        self.lighting = WorldLighting(self.scene)
+        self.materials = MaterialCache(prefix=f"{self.name}_")
+        self.meshes = MeshCache(self.scene, prefix=f"{self.name}_")
+        self.n_samples = 0
+        self._closed = False
+
+    # -- scene sync ---------------------------------------------------------------------------
+    def _sync(self, scene: SceneDescription) -> dict:
+        set_camera(self.scene, scene.camera)
+        self.lighting.apply(scene.lighting)
+        self.scene.cycles.seed = int(scene.seed) % (2 ** 31)
+
+        names = [m.name for m in scene.meshes]
+        if len(set(names)) != len(names):
+            raise ValueError(f"mesh names must be unique within a scene, got {names}")
+        # material keys: the spec's name, or name#k when one scene has same-named specs that differ
+        seen: dict[str, list] = {}  # material name -> [(signature, key)]
+        keys = []
+        for spec in scene.meshes:
+            if spec.role not in ROLES:
+                raise ValueError(f"mesh {spec.name!r}: role {spec.role!r} is not one of {ROLES}")
+            if not spec.materials:
+                raise ValueError(f"mesh {spec.name!r} has no materials; give it at least one MaterialSpec")
+            row = []
+            for m in spec.materials:
+                sig = _material_signature(m)
+                variants = seen.setdefault(m.name, [])
+                key = next((k for s, k in variants if s == sig), None)
+                if key is None:
+                    key = m.name if not variants else f"{m.name}#{len(variants)}"
+                    variants.append((sig, key))
+                    row.append((key, m))
+                else:
+                    row.append((key, None))  # same material already realised for this scene
+            keys.append(row)
+        self.meshes.keep_only(names)
+        self.materials.release_except({k for row in keys for k, _ in row})
+        objects = {}
+        for spec, row in zip(scene.meshes, keys):
+            mats = []
+            for key, m in row:
+                mats.append(self.materials.get(m, key) if m is not None else self.materials.entries[key].material)
+            objects[spec.name] = (spec.role, self.meshes.update(spec, mats))
+        return objects
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(self, scene: SceneDescription, views=VIEWS) -> dict[str, RenderedView]:
+        """Render the requested views ('HO', 'H', 'O') of ``scene``; see :class:`RenderedView`."""
+        if self._closed:
+            raise RuntimeError("this BlenderEngine was closed; create a new one")
+        for v in views:
+            if v not in HIDDEN_IN_VIEW:
+                raise ValueError(f"unknown view {v!r}; views are {tuple(HIDDEN_IN_VIEW)}")
+        objects = self._sync(scene)
+        if bpy.context.window is not None and bpy.context.window.scene != self.scene:
+            bpy.context.window.scene = self.scene
+        out = {}
+        for v in views:
+            hidden = HIDDEN_IN_VIEW[v]
+            for role, ob in objects.values():
+                ob.hide_render = role in hidden
+            path = os.path.join(self.tmp_dir, f"{self.name}_{v}.exr")
+            self.scene.render.filepath = path
+            err: Exception | None = None
+            with _captured_fds(self.quiet) as read_log:
+                t0 = time.perf_counter()
+                try:
+                    bpy.ops.render.render(write_still=True, scene=self.scene.name)
+                except Exception as exc:  # noqa: BLE001 - re-raised below with Blender's log
+                    err = exc
+                dt = time.perf_counter() - t0
+                failed = err is not None or not os.path.exists(path)
+                log = read_log() if failed else ""
+            if failed:
+                raise RuntimeError(f"Cycles render of view {v} failed ({err or f'no file written at {path}'}). "
+                                   f"Blender's log:\n{log[-4000:]}") from err
+            p = read_passes(path)
+            os.remove(path)
+            alpha = np.clip(p.rgba[..., 3], 0.0, 1.0).astype(np.float32)
+            out[v] = RenderedView(
+                rgb=composite(p.rgba, scene.background),
+                alpha=alpha,
+                depth=p.depth,
+                labels=np.clip(p.material_index, 0, 255).astype(np.uint8),
+                render_seconds=dt,
+            )
+        self.n_samples += 1
+        if self.purge_every > 0 and self.n_samples % self.purge_every == 0:
+            self.purge()
+        return out
+
+    def purge(self) -> None:
+        """Free orphan datablocks (meshes, materials, images nobody uses any more)."""
+        bpy.data.orphans_purge(do_local_ids=True, do_linked_ids=True, do_recursive=True)
+
+    def close(self) -> None:
+        """Delete everything this engine created in bpy and its temporary directory."""
+        if self._closed:
+            return
+        self._closed = True
+        self.meshes.clear()
+        self.materials.clear()
+        self.lighting.remove()
+        cam = self.scene.camera
+        if bpy.context.window is not None and bpy.context.window.scene == self.scene:
+            other = [s for s in bpy.data.scenes if s != self.scene]
+            if other:
+                bpy.context.window.scene = other[0]
+        bpy.data.scenes.remove(self.scene)
+        if cam is not None:
+            data = cam.data
+            bpy.data.objects.remove(cam)
+            bpy.data.cameras.remove(data)
+        self.purge()
+        if self._own_tmp:
+            shutil.rmtree(self.tmp_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,288 @@
+"""Real Blender/Cycles renders at tiny sizes (no mocks) of the engine in render/engine.py."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy")
+
+from obman_gen.scene import Camera, LightingSpec, MaterialSpec, MeshSpec, SceneDescription  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+
+# -- geometry helpers ---------------------------------------------------------------------------
+def uv_sphere(center, radius, n_u=24, n_v=12):
+    """(V,3), (F,3) closed UV sphere, faces counter-clockwise seen from outside."""
+    th = np.linspace(0, np.pi, n_v + 1)[1:-1]
+    ph = np.linspace(0, 2 * np.pi, n_u, endpoint=False)
+    t, p = np.meshgrid(th, ph, indexing="ij")
+    ring = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1).reshape(-1, 3)
+    v = np.vstack([[0, 0, 1], ring, [0, 0, -1]])
+    last, faces = len(v) - 1, []
+    for j in range(n_u):
+        j2 = (j + 1) % n_u
+        faces += [[0, 1 + j, 1 + j2], [last, 1 + (n_v - 2) * n_u + j2, 1 + (n_v - 2) * n_u + j]]
+    for i in range(n_v - 2):
+        for j in range(n_u):
+            j2 = (j + 1) % n_u
+            a, b, c, d = 1 + i * n_u + j, 1 + i * n_u + j2, 1 + (i + 1) * n_u + j, 1 + (i + 1) * n_u + j2
+            faces += [[a, c, d], [a, d, b]]
+    return v * radius + np.asarray(center, float), np.array(faces)
+
+
+def quad(x0, x1, y0, y1, z):
+    """A camera-facing rectangle (normal +z) at depth -z: 4 vertices, 2 faces, UVs (0,0) bottom-left."""
+    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
+    return v, np.array([[0, 1, 2], [0, 2, 3]]), np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]])
+
+
+def unproject(cam: Camera, u, v, dist):
+    """Pixel (u, v) at planar distance ``dist`` -> Blender camera-frame point."""
+    return np.array([(u - cam.cx) * dist / cam.focal, -(v - cam.cy) * dist / cam.focal, -dist])
+
+
+def pixel_centres(h, w):
+    jj, ii = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    return jj, ii  # u (x) and v (y) of every pixel centre
+
+
+def mat(name, label, color=(0.7, 0.7, 0.7), **kw):
+    return MaterialSpec(name=name, base_color=color, label=label, **kw)
+
+
+@pytest.fixture(scope="module")
+def engine():
+    from render.engine import BlenderEngine
+
+    eng = BlenderEngine(width=48, height=48, samples=2, denoise=False)
+    yield eng
+    eng.close()
+
+
+CAM = Camera(width=48, height=48, focal=90.0, cx=24.0, cy=24.0)
+
+
+def test_plane_depth(engine):
+    cam = CAM
+    v, f, _ = quad(-0.1, 0.15, -0.08, 0.12, -0.7)
+    out = engine.render(SceneDescription([MeshSpec("plane", "object", v, f, [mat("grey", 100)])], camera=cam),
+                        views=("HO",))["HO"]
+    covered = out.labels == 100
+    assert 0.2 < covered.mean() < 0.95
+    assert np.all(np.abs(out.depth[covered] - 0.7) < 1e-4)  # planar depth, not distance along the ray
+    assert np.all(np.isinf(out.depth[out.labels == 0]))
+    assert out.depth.dtype == np.float32 and out.labels.dtype == np.uint8
+    # the covered region is where the rectangle projects (pixel centres strictly inside, 1 px margin)
+    (u0, v1), (u1, v0) = cam.project(np.array([[-0.1, -0.08, -0.7], [0.15, 0.12, -0.7]]))
+    uu, vv = pixel_centres(cam.height, cam.width)
+    inside = (uu > u0 + 1) & (uu < u1 - 1) & (vv > v0 + 1) & (vv < v1 - 1)
+    outside = (uu < u0 - 1) | (uu > u1 + 1) | (vv < v0 - 1) | (vv > v1 + 1)
+    assert covered[inside].all() and not covered[outside].any()
+
+
+def _labels_scene():
+    cam = CAM
+    sv, sf = uv_sphere(unproject(cam, 30.0, 20.0, 0.5), 0.04)
+    # second mesh: two rectangles behind the sphere, per-face materials 22 (left) and 24 (right)
+    lv, lf, _ = quad(-0.2, 0.0, -0.2, 0.05, -0.8)
+    rv, rf, _ = quad(0.0, 0.2, -0.2, 0.05, -0.8)
+    hand = MeshSpec("hand", "hand", np.vstack([lv, rv]), np.vstack([lf, rf + 4]),
+                    [mat("palm", 22, (0.8, 0.6, 0.5)), mat("fingers", 24, (0.7, 0.5, 0.4))],
+                    face_material=np.array([0, 0, 1, 1]))
+    obj = MeshSpec("object", "object", sv, sf, [mat("obj", 100, (0.2, 0.3, 0.9))])
+    return SceneDescription([hand, obj], camera=cam), sv.mean(0), 0.04
+
+
+def test_labels_exact(engine):
+    scene, centre, radius = _labels_scene()
+    cam = scene.camera
+    out = engine.render(scene, views=("HO",))["HO"]
+    assert set(np.unique(out.labels)) == {0, 22, 24, 100}  # no anti-aliased mixtures
+    uu, vv = pixel_centres(cam.height, cam.width)
+    (cu, cv), = cam.project(centre[None])
+    r_px = radius * cam.focal / -centre[2]
+    d = np.hypot(uu - cu, vv - cv)
+    assert np.all(out.labels[d < r_px - 1] == 100)
+    assert not np.any(out.labels[d > r_px + 1] == 100)
+    # the rectangles: x < 0 -> 22, x > 0 -> 24, behind the sphere; nothing outside them
+    (u0, v1), (um, _), (u1, v0) = cam.project(np.array([[-0.2, -0.2, -0.8], [0.0, 0, -0.8], [0.2, 0.05, -0.8]]))
+    rows = (vv > v0 + 1) & (vv < v1 - 1) & (d > r_px + 1)
+    assert np.all(out.labels[rows & (uu > u0 + 1) & (uu < um - 1)] == 22)
+    assert np.all(out.labels[rows & (uu > um + 1) & (uu < u1 - 1)] == 24)
+    outside = ((uu < u0 - 1) | (uu > u1 + 1) | (vv < v0 - 1) | (vv > v1 + 1)) & (d > r_px + 1)
+    assert np.all(out.labels[outside] == 0)
+    assert np.all(out.alpha[out.labels == 0] < 1.0) and np.all(out.alpha[d < r_px - 1] > 0.99)
+
+
+def test_views_hide_roles(engine):
+    scene, _, _ = _labels_scene()
+    out = engine.render(scene)
+    assert set(out) == {"HO", "H", "O"}
+    ho, h, o = (set(np.unique(out[k].labels)) for k in ("HO", "H", "O"))
+    assert {22, 24, 100} <= ho
+    assert 100 not in h and {22, 24} <= h
+    assert not ({22, 24} & o) and 100 in o
+    # what the object hides in HO is visible hand in H; the hand region is empty in O
+    behind = out["H"].labels[out["HO"].labels == 100]
+    assert set(np.unique(behind)) <= {0, 22, 24} and np.isin(behind, (22, 24)).mean() > 0.3
+    assert np.all(np.isinf(out["O"].depth[out["O"].labels == 0]))
+    assert all(v.render_seconds > 0 for v in out.values())
+
+
+def test_projection_matches_camera_project(engine):
+    """Off-centre principal point, non-square image: label centroids land on Camera.project."""
+    cam = Camera(width=64, height=48, focal=100.0, cx=29.3, cy=21.6)
+    targets = [(12.4, 10.7), (47.8, 14.2), (33.1, 36.9)]
+    meshes = []
+    for k, (u, v) in enumerate(targets):
+        sv, sf = uv_sphere(unproject(cam, u, v, 0.6), 0.022, 32, 16)  # ~3.7 px radius
+        meshes.append(MeshSpec(f"s{k}", "object", sv, sf, [mat(f"s{k}", 10 + k)]))
+    out = engine.render(SceneDescription(meshes, camera=cam), views=("HO",))["HO"]
+    assert out.labels.shape == (48, 64)
+    uu, vv = pixel_centres(48, 64)
+    for k, m in enumerate(meshes):
+        mask = out.labels == 10 + k
+        assert mask.sum() > 20
+        centroid = np.array([uu[mask].mean(), vv[mask].mean()])
+        expected = cam.project(m.vertices.mean(0)[None])[0]
+        assert np.allclose(expected, targets[k])
+        assert np.linalg.norm(centroid - expected) < 0.5, (k, centroid, expected)
+
+
+def test_background_compositing(engine):
+    rng = np.random.default_rng(0)
+    bg = rng.integers(0, 256, (48, 48, 3), dtype=np.uint8)
+    out = engine.render(SceneDescription([], camera=CAM, background=bg), views=("HO",))["HO"]
+    assert np.array_equal(out.rgb, bg)
+    assert np.all(out.alpha == 0) and np.all(out.labels == 0) and np.all(np.isinf(out.depth))
+    # with a mesh: untouched background outside it, the mesh's colour inside
+    scene, _, _ = _labels_scene()
+    scene.background = bg
+    out = engine.render(scene, views=("O",))["O"]
+    empty = out.alpha == 0
+    assert empty.mean() > 0.5 and np.array_equal(out.rgb[empty], bg[empty])
+    blue = out.rgb[out.alpha > 0.99].astype(int)
+    assert np.all(blue[:, 2] > blue[:, 0])  # the object is blue
+    black = engine.render(SceneDescription([], camera=CAM), views=("HO",))["HO"]
+    assert np.all(black.rgb == 0)
+
+
+def test_mesh_update_and_topology_change(engine):
+    cam = CAM
+    lab = lambda out: np.argwhere(out["HO"].labels == 100).mean(0)[::-1] + 0.5  # (u, v) centroid
+    v, f = uv_sphere(unproject(cam, 16, 24, 0.5), 0.03)
+    spec = MeshSpec("moving", "object", v, f, [mat("m", 100)])
+    scene = SceneDescription([spec], camera=cam)
+    a = lab(engine.render(scene, views=("HO",)))
+    rebuilds = engine.meshes.rebuilds
+    spec.vertices = v + (unproject(cam, 32, 24, 0.5) - unproject(cam, 16, 24, 0.5))  # same faces
+    b = lab(engine.render(scene, views=("HO",)))
+    assert engine.meshes.rebuilds == rebuilds  # updated in place with foreach_set
+    assert abs(a[0] - 16) < 0.7 and abs(b[0] - 32) < 0.7 and abs(b[1] - 24) < 0.7
+    spec.vertices, spec.faces = uv_sphere(unproject(cam, 24, 12, 0.5), 0.03, 10, 6)  # new topology
+    out = engine.render(scene, views=("HO",))
+    assert engine.meshes.rebuilds == rebuilds + 1
+    c = lab(out)
+    assert abs(c[0] - 24) < 0.8 and abs(c[1] - 12) < 0.8
+    # a mesh that leaves the scene is deleted from Blender
+    engine.render(SceneDescription([], camera=cam), views=("HO",))
+    assert "moving" not in engine.meshes.entries
+
+
+def test_sh_lighting(engine):
+    from render.lighting import sh_environment
+
+    scene, centre, radius = _labels_scene()
+    obj = scene.meshes[1]
+    obj.materials = [mat("white", 100, (0.8, 0.8, 0.8))]
+    scene.meshes = [obj]
+
+    def brightness(coeffs):
+        scene.lighting = LightingSpec(sh_coeffs=np.asarray(coeffs, float))
+        out = engine.render(scene, views=("HO",))["HO"]
+        m = out.alpha > 0.99
+        return out.rgb[m].astype(float).mean(), out, m
+
+    white, _, _ = brightness(np.r_[[[1.0, 1, 1]], np.zeros((8, 3))])
+    dark, _, _ = brightness(np.zeros((9, 3)))
+    assert white > 120 and dark < 2
+    # a light from +x (the L11 coefficient) makes the sphere's right side brighter than its left
+    _, out, m = brightness(np.r_[[[0.6] * 3], [[0, 0, 0]], [[0, 0, 0]], [[0.5] * 3], np.zeros((5, 3))])
+    (cu, _), = scene.camera.project(centre[None])
+    uu, _ = pixel_centres(*out.labels.shape)
+    g = out.rgb.astype(float).mean(-1)
+    assert g[m & (uu > cu + 1)].mean() > g[m & (uu < cu - 1)].mean() + 30
+    env = sh_environment(np.r_[[1.0], np.zeros(8)])
+    assert np.allclose(env, np.pi * 0.282095, atol=1e-4)
+
+
+def test_texture_uv_orientation(engine):
+    """UV (0,0) is the texture's bottom-left; texture row 0 is its top."""
+    tex = np.zeros((8, 8, 3), np.uint8)
+    tex[:4] = (255, 0, 0)  # top half red
+    tex[4:] = (0, 0, 255)  # bottom half blue
+    v, f, uv = quad(-0.2, 0.2, -0.2, 0.2, -0.5)
+    spec = MeshSpec("tex", "object", v, f, [MaterialSpec("texmat", texture=tex, roughness=1.0, specular=0.0, label=100)],
+                    uv=uv, face_uv=f)
+    out = engine.render(SceneDescription([spec], camera=CAM), views=("HO",))["HO"]
+    top, bottom = out.rgb[8:18, 10:38].reshape(-1, 3).astype(int), out.rgb[30:40, 10:38].reshape(-1, 3).astype(int)
+    assert np.all(top[:, 0] > top[:, 2] + 50) and np.all(bottom[:, 2] > bottom[:, 0] + 50)
+    # a new texture for the same material name shows up in the next render (no stale image)
+    spec.materials[0].texture = np.ascontiguousarray(tex[::-1])
+    out = engine.render(SceneDescription([spec], camera=CAM), views=("HO",))["HO"]
+    top = out.rgb[8:18, 10:38].reshape(-1, 3).astype(int)
+    assert np.all(top[:, 2] > top[:, 0] + 50)
+    engine.purge()  # orphans_purge must not take the idle texture buffer
+    spec.materials[0].texture = tex  # and back (the textures are double-buffered)
+    out = engine.render(SceneDescription([spec], camera=CAM), views=("HO",))["HO"]
+    top = out.rgb[8:18, 10:38].reshape(-1, 3).astype(int)
+    assert np.all(top[:, 0] > top[:, 2] + 50)
+    # so does a new base colour once the texture is gone
+    spec.materials[0].texture = None
+    spec.materials[0].base_color = (0.0, 0.8, 0.0)
+    out = engine.render(SceneDescription([spec], camera=CAM), views=("HO",))["HO"]
+    g = out.rgb[10:38, 10:38].reshape(-1, 3).astype(int)
+    assert np.all(g[:, 1] > g[:, 0] + 50) and np.all(g[:, 1] > g[:, 2] + 50)
+
+
+def test_gpu_request_without_gpu_is_a_clear_error():
+    from render.engine import BlenderEngine
+    import bpy
+
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    prefs.compute_device_type = "NONE"
+    prefs.refresh_devices()
+    if any(d.type == "CUDA" for d in prefs.get_devices_for_type("CUDA")):
+        pytest.skip("this machine has a CUDA device")
+    with pytest.raises(RuntimeError, match="CUDA"):
+        BlenderEngine(width=16, height=16, device="CUDA")
+
+
+def test_materials_reused_and_recycled(engine):
+    """Materials are keyed by name; datablocks of names that disappear are recycled for new names."""
+    import bpy
+
+    cam = CAM
+    lv, lf, _ = quad(-0.2, -0.02, -0.1, 0.1, -0.6)
+    rv, rf, _ = quad(0.02, 0.2, -0.1, 0.1, -0.6)
+    uu, _ = pixel_centres(cam.height, cam.width)
+    left, right = (uu < 20) & (uu > 6), (uu > 28) & (uu < 42)
+    band = np.zeros_like(left)
+    band[16:32] = True
+
+    def render(ml, mr):
+        sc = SceneDescription([MeshSpec("L", "object", lv, lf, [ml]), MeshSpec("R", "hand", rv, rf, [mr])], camera=cam)
+        lab = engine.render(sc, views=("HO",))["HO"].labels
+        return set(np.unique(lab[left & band])), set(np.unique(lab[right & band]))
+
+    assert render(mat("a", 11), mat("b", 12)) == ({11}, {12})
+    assert render(mat("c", 13), mat("a", 14)) == ({13}, {14})  # "a" moved meshes and changed label
+    n_before = len(bpy.data.materials)
+    for k in range(4):
+        assert render(mat(f"x{k}", 30 + k), mat(f"y{k}", 40 + k)) == ({30 + k}, {40 + k})
+    assert len(bpy.data.materials) == n_before  # recycled, not created
+    engine.purge()  # pooled (unused) materials survive orphans_purge
+    assert render(mat("p", 60), mat("q", 61)) == ({60}, {61})
+    # one scene, two different specs sharing a name: each keeps its own label
+    assert render(mat("same", 50), mat("same", 51)) == ({50}, {51})
