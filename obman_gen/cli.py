@@ -111,12 +111,29 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     from obman_gen.objects.library import ObjectLibrary
 
     lib = ObjectLibrary(manifests / "objects.jsonl")
-    ids = [i for c in cfg.objects.categories for i in lib.ids(category=c)[: cfg.demo.grasp_objects_per_category]]
+    # Train objects only: the demo renders the train split.
+    ids = [i for c in cfg.objects.categories
+           for i in lib.ids(split="train", category=c)[: cfg.demo.grasp_objects_per_category]]
     plan_manifest(manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
                   mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None, ids=ids,
                   jobs=cfg.demo.jobs, params=_planner_params(cfg))
     print(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
     compute_contact_zones(cfg, manifests, root)
+    # A small dataset of the train split, then its picture and a verification pass.
+    import copy
+
+    from obman_gen.dataset.verify import verify_dataset
+    from obman_gen.viz.sheets import samples_sheet
+    from render.shard import render_shard
+
+    rcfg = copy.deepcopy(cfg)
+    rcfg.paths.manifests_dir, rcfg.paths.out_dir = str(manifests), str(root / "obman")
+    r = rcfg.render
+    r.n_train, r.n_val, r.n_test, r.shard_size = cfg.demo.render_samples, 0, 0, cfg.demo.render_samples
+    render_shard(rcfg, 0)
+    print(f"wrote {samples_sheet(root / 'obman', root / 'samples_sheet.png')}")
+    rep = verify_dataset(root / "obman", hand=_hand(cfg))
+    print(f"verify: {sum(rep.samples.values())} samples, {len(rep.problems)} problems")
     write_resolved_config(cfg, root)
     print(f"demo: done in {time.perf_counter() - t0:.1f} s; outputs under {root}")
     return 0
