@@ -96,7 +96,7 @@ class WorldLighting:
         world.cycles.sampling_method = "MANUAL"
         world.cycles.sample_map_resolution = max(64, width)
         scene.world = world
-        self.world, self.tex_node, self.image = world, tex, None
+        self.world, self.tex_node, self.image, self.spare = world, tex, None, None
         self._n_images = 0
         self._last_env: np.ndarray | None = None
         self.lights: list = []  # bpy objects of point lights, reused
@@ -104,26 +104,31 @@ class WorldLighting:
     def set_environment(self, radiance: np.ndarray) -> None:
         """(H,W,3) linear radiance, row 0 = top, as the world's environment image.
 
-        Each change writes a *new* image datablock and drops the old one: with persistent data
-        (``render.use_persistent_data``) Cycles never sees pixels rewritten in place (measured, bpy 5.0.1).
+        Double-buffered: the pixels go into the image the world does not show, then the node
+        switches to it. With persistent data (``render.use_persistent_data``) Cycles never sees
+        pixels rewritten in an image it is using, and a new image per change slowly leaks
+        memory inside Cycles (both measured, bpy 5.0.1).
         """
         import bpy
 
         if self._last_env is not None and np.array_equal(self._last_env, radiance):
             return
         h, w = radiance.shape[:2]
-        img = bpy.data.images.new(f"{self.scene.name}_{self.IMAGE_NAME}_{self._n_images}", w, h,
-                                  alpha=True, float_buffer=True)
-        self._n_images += 1
-        img.colorspace_settings.name = "Linear Rec.709"
+        spare = self.spare
+        if spare is None or tuple(spare.size) != (w, h):
+            if spare is not None:
+                bpy.data.images.remove(spare)
+            spare = bpy.data.images.new(f"{self.scene.name}_{self.IMAGE_NAME}_{self._n_images}", w, h,
+                                        alpha=True, float_buffer=True)
+            self._n_images += 1
+            spare.colorspace_settings.name = "Linear Rec.709"
+            spare.use_fake_user = True  # the idle buffer has no user: keep orphans_purge off it
         px = np.ones((h, w, 4), dtype=np.float32)
         px[..., :3] = radiance[::-1]  # Blender stores the bottom row first
-        img.pixels.foreach_set(px.ravel())
-        img.update()
-        self.tex_node.image = img
-        if self.image is not None:
-            bpy.data.images.remove(self.image)
-        self.image = img
+        spare.pixels.foreach_set(px.ravel())
+        spare.update()
+        self.tex_node.image = spare
+        self.spare, self.image = self.image, spare
         self._last_env = radiance.copy()
 
     def set_point_lights(self, point_lights) -> None:
@@ -159,6 +164,7 @@ class WorldLighting:
         if self.scene.world == self.world:
             self.scene.world = None
         bpy.data.worlds.remove(self.world)
-        if self.image is not None:
-            bpy.data.images.remove(self.image)
-            self.image = None
+        for img in (self.image, self.spare):
+            if img is not None:
+                bpy.data.images.remove(img)
+        self.image = self.spare = None
