@@ -140,3 +140,12 @@ def test_contact_zones_are_connected_regions(hand_model):
     zones = zones_from_share(hand_model, share, threshold=0.08)
     assert len(zones) == 3
     assert sorted(int(np.isin(tips, z).sum()) for z in zones) == [1, 1, 1]
+
+
+def test_left_hand_plans_mirror_image_grasps(left_hand_model):
+    """The left model (mirrored) plans force-closure grasps with its palm on the object."""
+    mesh = generate("can", derive_rng(0, "objects", "test-can"))
+    kept, _ = plan_object(left_hand_model, mesh, derive_rng(5, "grasps", "can"), small_params())
+    assert kept and kept[0].epsilon > 0
+    verts = left_hand_model.forward(pose=kept[0].mano_pose[None], trans=kept[0].trans[None]).verts[0]
+    assert np.abs(trimesh.proximity.signed_distance(mesh, verts)).min() < 0.003

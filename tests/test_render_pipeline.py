@@ -188,3 +188,18 @@ def test_verify_catches_tampering(planned, tmp_path):
     rep = verify_dataset(out)
     msgs = " ".join(rep.problems)
     assert "coords_2d differs" in msgs and "changed since the shard completed" in msgs
+
+
+def test_visibility_filter_thresholds():
+    from render.filters import visibility
+
+    o = np.zeros((20, 20), np.uint8)
+    o[5:15, 5:15] = 100  # 100 object pixels alone
+    ho = o.copy()
+    ho[5:15, 5:11] = 24  # the hand covers 60% of the object: 40% visible, 60 hand pixels
+    v = visibility(ho, o)
+    assert (v.hand_pixels, v.obj_pixels_o, v.obj_pixels_ho) == (60, 100, 40) and v.ratio == 0.4
+    assert v.reject_reason(60, 100, 0.4) is None
+    assert v.reject_reason(61, 100, 0.4) == "hand_pixels"
+    assert v.reject_reason(60, 101, 0.4) == "obj_pixels"
+    assert v.reject_reason(60, 100, 0.41) == "obj_occluded"

@@ -130,12 +130,24 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     return probs
 
 
+def _thresholds(root: Path) -> tuple[int, float]:
+    """The visibility thresholds the dataset was rendered with (its resolved config), else ObMan's."""
+    import tomllib
+
+    cfg_path = root / "config.resolved.toml"
+    if cfg_path.is_file():
+        r = tomllib.loads(cfg_path.read_text()).get("render", {})
+        return int(r.get("min_hand_pixels", 100)), float(r.get("min_obj_visibility", 0.4))
+    return 100, 0.4
+
+
 def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyReport:
     root = Path(root)
     rep = VerifyReport()
     if not root.is_dir():
         rep.problems.append(f"{root}: not a dataset folder")
         return rep
+    min_hand, min_ratio = _thresholds(root)
     if not (root / "hand_model").is_dir():
         rep.problems.append(f"{root}: hand_model/ missing")
     for split in SPLITS:
@@ -149,7 +161,7 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
             rep.problems.append(f"{split}: sample indices are not dense 0..{len(idx) - 1}")
         for k, i in enumerate(idx):
             if k % check_every == 0:
-                rep.problems += verify_sample(root, split, i, hand)
+                rep.problems += verify_sample(root, split, i, hand, min_hand, min_ratio)
     for rec_path in sorted((root / "shards").glob("shard_*[0-9].json")):
         rec = json.loads(rec_path.read_text())
         for i_str, sha in rec["meta_sha256"].items():
