@@ -154,6 +154,8 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
                     failures.append({"object_id": futs[fut], "error": f"{type(exc).__name__}: {exc}"})
                 bar.update(1)
     bar.close()
+    for f in failures[:10]:
+        print(f"grasps: {f['object_id']} failed: {f['error']}")
     if failures:
         fail_path = grasps_dir / "failed.jsonl"
         old = fail_path.read_text() if fail_path.is_file() else ""
