@@ -159,9 +159,10 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
     t_close = time.perf_counter() - t0 - t_search
 
     cands: list[GraspCandidate] = []
+    energy_all = np.concatenate(e_l)
     for b in range(len(rotvec)):
         c = GraspCandidate(rotvec=rotvec[b], trans=trans[b], finger_pose=final_pose[b], execution=exec_l[b],
-                           energy=float(np.concatenate(e_l)[b]))
+                           energy=float(energy_all[b]))
         parts, pts, nrm = _contacts(hand, fld, R[b], P[b], params.contact_tol)
         c.parts_in_contact = parts
         if len(parts) >= 2:
