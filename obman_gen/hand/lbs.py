@@ -55,26 +55,30 @@ def lbs(
     pose = np.asarray(pose, dtype=np.float64)
     betas = np.asarray(betas, dtype=np.float64)
     B = pose.shape[0]
-    n_j = parents.shape[0]
-    v_shaped = v_template[None] + np.einsum("vcs,bs->bvc", shapedirs, betas)
-    J = np.einsum("jv,bvc->bjc", J_regressor, v_shaped)
+    n_v, n_j = v_template.shape[0], parents.shape[0]
+    # Blend shapes as plain matrix products (BLAS), not einsum loops.
+    v_shaped = v_template[None] + (betas @ shapedirs.reshape(n_v * 3, -1).T).reshape(B, n_v, 3)
+    J = np.matmul(J_regressor[None], v_shaped)
     R = rodrigues(pose.reshape(B, n_j, 3))
     pose_feature = (R[:, 1:] - np.eye(3)).reshape(B, -1)
-    v_posed = v_shaped + np.einsum("vcp,bp->bvc", posedirs, pose_feature)
+    v_posed = v_shaped + (pose_feature @ posedirs.reshape(n_v * 3, -1).T).reshape(B, n_v, 3)
 
     G = np.zeros((B, n_j, 4, 4))
+    G[:, :, 3, 3] = 1.0
     for j in range(n_j):
-        local = np.zeros((B, 4, 4))
-        local[:, :3, :3] = R[:, j]
-        local[:, :3, 3] = J[:, j] - (J[:, parents[j]] if parents[j] >= 0 else 0.0)
-        local[:, 3, 3] = 1.0
-        G[:, j] = local if parents[j] < 0 else G[:, parents[j]] @ local
+        p = parents[j]
+        if p < 0:
+            G[:, j, :3, :3] = R[:, j]
+            G[:, j, :3, 3] = J[:, j]
+        else:
+            G[:, j, :3, :3] = G[:, p, :3, :3] @ R[:, j]
+            G[:, j, :3, 3] = G[:, p, :3, 3] + (G[:, p, :3, :3] @ (J[:, j] - J[:, p])[..., None])[..., 0]
     joints = G[:, :, :3, 3].copy()
     # Remove the rest-pose joint location so transforms act on rest-frame vertices.
-    A = G.copy()
-    A[:, :, :3, 3] -= np.einsum("bjcd,bjd->bjc", G[:, :, :3, :3], J)
-    T = np.einsum("vj,bjcd->bvcd", weights, A)
-    verts = np.einsum("bvcd,bvd->bvc", T[:, :, :3, :3], v_posed) + T[:, :, :3, 3]
+    A = G[:, :, :3, :].copy()
+    A[..., 3] -= (G[:, :, :3, :3] @ J[..., None])[..., 0]
+    T = np.matmul(weights[None], A.reshape(B, n_j, 12)).reshape(B, n_v, 3, 4)
+    verts = (T[..., :3] @ v_posed[..., None])[..., 0] + T[..., 3]
     if trans is not None:
         trans = np.asarray(trans, dtype=np.float64)[:, None, :]
         verts = verts + trans

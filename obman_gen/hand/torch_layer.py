@@ -68,12 +68,13 @@ class ManoLayer(nn.Module):
         n_j = len(self.parents)
         if betas is None:
             betas = pose.new_zeros(B, self.shapedirs.shape[-1])
-        v_shaped = self.v_template + torch.einsum("vcs,bs->bvc", self.shapedirs, betas)
-        J = torch.einsum("jv,bvc->bjc", self.J_regressor, v_shaped)
+        n_v = self.v_template.shape[0]
+        v_shaped = self.v_template + (betas @ self.shapedirs.reshape(n_v * 3, -1).T).reshape(B, n_v, 3)
+        J = torch.matmul(self.J_regressor, v_shaped)
         R = rodrigues_torch(pose.reshape(B, n_j, 3))
         eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
         pose_feature = (R[:, 1:] - eye).reshape(B, -1)
-        v_posed = v_shaped + torch.einsum("vcp,bp->bvc", self.posedirs, pose_feature)
+        v_posed = v_shaped + (pose_feature @ self.posedirs.reshape(n_v * 3, -1).T).reshape(B, n_v, 3)
 
         rots, locs = [R[:, 0]], [J[:, 0]]
         for j in range(1, n_j):
@@ -83,9 +84,8 @@ class ManoLayer(nn.Module):
         G_rot = torch.stack(rots, dim=1)  # (B,J,3,3)
         joints = torch.stack(locs, dim=1)  # (B,J,3)
         A_t = joints - (G_rot @ J[..., None])[..., 0]
-        T_rot = torch.einsum("vj,bjcd->bvcd", self.weights, G_rot)
-        T_t = torch.einsum("vj,bjc->bvc", self.weights, A_t)
-        verts = (T_rot @ v_posed[..., None])[..., 0] + T_t
+        T = torch.matmul(self.weights, torch.cat([G_rot.reshape(B, n_j, 9), A_t], dim=2))  # (B,V,12)
+        verts = (T[..., :9].reshape(B, n_v, 3, 3) @ v_posed[..., None])[..., 0] + T[..., 9:]
         if trans is not None:
             verts = verts + trans[:, None]
             joints = joints + trans[:, None]
