@@ -1,0 +1,132 @@
+"""Object models of a dataset: ``<objects_root>/<class_id>/<sample_id>/models/``
+(our ``<out>/objects`` or a ShapeNetCore.v2 root, same layout).
+
+Files: ``model_normalized.pkl`` ({'vertices' (N,3), 'faces' (M,3)}) or, failing that,
+``model_normalized.obj``; ``surface_points.pkl`` ((P,3) points on the same surface).
+All in normalised model units; ``affine_transform`` maps them into the camera frame.
+"""
+from __future__ import annotations
+
+import pickle
+import zlib
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from obman_gen.data.errors import ObManSampleError
+
+
+def model_dir(objects_root: Path, class_id: str, sample_id: str) -> Path:
+    return Path(objects_root) / class_id / sample_id / "models"
+
+
+def read_obj_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Minimal Wavefront OBJ reader: (N,3) float32 vertices, (M,3) int64 faces (polygons fanned,
+    negative indices resolved). Vertices are kept as written (no merging, no centring)."""
+    verts, faces = [], []
+    with open(path, "r", encoding="latin1") as fh:
+        for line in fh:
+            if line.startswith("v "):
+                verts.append(line.split()[1:4])
+            elif line.startswith("f "):
+                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
+                n = len(verts)
+                idx = [i - 1 if i > 0 else n + i for i in idx]
+                faces.extend((idx[0], idx[j], idx[j + 1]) for j in range(1, len(idx) - 1))
+    v = np.asarray(verts, dtype=np.float32).reshape(-1, 3)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    return v, f
+
+
+def sample_surface(verts: np.ndarray, faces: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """(n,3) area-weighted random points on a triangle mesh (fallback when surface_points.pkl is absent)."""
+    rng = np.random.default_rng(seed)
+    tri = verts[faces].astype(np.float64)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if area.sum() <= 0:
+        return verts[rng.integers(0, len(verts), n)].astype(np.float32)
+    k = rng.choice(len(faces), n, p=area / area.sum())
+    u, v = rng.random((2, n))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[k]
+    return (t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])).astype(np.float32)
+
+
+def filter_outliers(points: np.ndarray) -> np.ndarray:
+    """obman_train's filter: keep points with norm < 20 × the median norm (drops stray far points)."""
+    norm = np.linalg.norm(points, axis=1)
+    keep = norm < 20 * np.median(norm)
+    return points[keep] if keep.any() else points
+
+
+class ObjectStore:
+    """Loads object models on demand and keeps the last ``capacity`` of each kind in memory.
+
+    The cache is per process (each DataLoader worker fills its own after fork); it holds
+    only numpy arrays, never open files.
+    """
+
+    def __init__(self, objects_root: Path, capacity: int = 256, fallback_points: int = 3000):
+        self.root = Path(objects_root)
+        self.capacity = capacity
+        self.fallback_points = fallback_points
+        self._points: OrderedDict[tuple[str, str], np.ndarray] = OrderedDict()
+        self._meshes: OrderedDict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+    def __getstate__(self) -> dict:  # spawned workers start with empty caches
+        return {**self.__dict__, "_points": OrderedDict(), "_meshes": OrderedDict()}
+
+    def _remember(self, cache: OrderedDict, key, value):
+        cache[key] = value
+        if len(cache) > self.capacity:
+            cache.popitem(last=False)
+        return value
+
+    def mesh(self, class_id: str, sample_id: str, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N,3) float32 normalised vertices, (M,3) int64 faces."""
+        key = (class_id, sample_id)
+        if key in self._meshes:
+            self._meshes.move_to_end(key)
+            return self._meshes[key]
+        d = model_dir(self.root, class_id, sample_id)
+        pkl, obj = d / "model_normalized.pkl", d / "model_normalized.obj"
+        path = pkl if pkl.is_file() else obj
+        if not path.is_file():
+            raise ObManSampleError.at(index, pkl, f"object model missing (neither {pkl.name} nor {obj.name})")
+        try:
+            if path is pkl:
+                with open(pkl, "rb") as fh:
+                    data = pickle.load(fh, encoding="latin1")
+                v = np.asarray(data["vertices"], dtype=np.float32).reshape(-1, 3)
+                f = np.asarray(data["faces"], dtype=np.int64).reshape(-1, 3)  # int64: upstream's int16 overflows
+            else:
+                v, f = read_obj_mesh(obj)
+        except Exception as exc:
+            raise ObManSampleError.at(index, path, f"unreadable object model ({type(exc).__name__}: {exc})") from exc
+        if len(v) == 0 or (len(f) and (f.min() < 0 or f.max() >= len(v))):
+            raise ObManSampleError.at(index, path, f"bad object model ({len(v)} vertices, face indices out of range)")
+        return self._remember(self._meshes, key, (v, f))
+
+    def points(self, class_id: str, sample_id: str, index: int) -> np.ndarray:
+        """(P,3) float32 surface points, outliers filtered. From surface_points.pkl, or (absent) sampled
+        from the mesh with a seed fixed by the object's ids (crc32, stable across processes)."""
+        key = (class_id, sample_id)
+        if key in self._points:
+            self._points.move_to_end(key)
+            return self._points[key]
+        path = model_dir(self.root, class_id, sample_id) / "surface_points.pkl"
+        if path.is_file():
+            try:
+                with open(path, "rb") as fh:
+                    pts = np.asarray(pickle.load(fh, encoding="latin1"), dtype=np.float32).reshape(-1, 3)
+            except Exception as exc:
+                raise ObManSampleError.at(index, path, f"unreadable surface points ({type(exc).__name__}: {exc})") from exc
+            if len(pts) == 0:
+                raise ObManSampleError.at(index, path, "no surface points")
+        else:
+            v, f = self.mesh(class_id, sample_id, index)
+            seed = zlib.crc32(f"{class_id}/{sample_id}".encode())
+            pts = sample_surface(v, f, self.fallback_points, seed) if len(f) else v
+        return self._remember(self._points, key, filter_outliers(pts))
