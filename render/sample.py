@@ -49,7 +49,8 @@ class SampleRenderer:
         scale = r.width / 256.0
         self.camera = Camera(width=r.width, height=r.height, focal=480.0 * scale, cx=r.width / 2, cy=r.height / 2)
         self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
-                                    self.camera, (r.z_min, r.z_max))
+                                    self.camera, (r.z_min, r.z_max), cfg.paths.hand_textures_dir or None,
+                                    r.texture_size)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
 
@@ -101,7 +102,8 @@ class SampleRenderer:
             obj_scale=obj_scale, class_id=rec["synset"], sample_id=sample_id,
             obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
             extras={
-                "obj_texture": None, "body_tex": None, "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
+                "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"], "body_tex": None,
+                "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
                 "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
                 "pose": a["hand_pose_cam"].astype(np.float32),
                 "object_id": a["object_id"], "grasp_index": a["grasp_index"], "category": rec["category"],

@@ -123,9 +123,15 @@ class SceneSampler:
     """Draws scenes for one split from the grasps, objects, hand and backgrounds."""
 
     def __init__(self, model: HandModel, lib: ObjectLibrary, grasps: GraspIndex, backgrounds, split: str,
-                 camera: Camera | None = None, z_range: tuple[float, float] = (0.5, 0.8)):
+                 camera: Camera | None = None, z_range: tuple[float, float] = (0.5, 0.8),
+                 hand_textures_dir: str | None = None, texture_size: int = 256):
+        from render.texture_pool import ObjectTexturePool, SkinPool
+
         self.model, self.lib, self.grasps, self.backgrounds = model, lib, grasps, backgrounds
         self.split, self.camera, self.z_range = split, camera or Camera(), z_range
+        # Skin textures need the hand's UVs (the embedded hand has them; MANO files do not).
+        self.skin = SkinPool(split, model, hand_textures_dir, texture_size) if model.vt is not None else None
+        self.obj_tex = ObjectTexturePool(texture_size)
         self._load = lru_cache(maxsize=32)(self.lib.load)
         # Hand faces split into palm (the wrist part) and fingers for the labels.
         self._finger_face = (model.part_labels[model.faces] != 0).sum(1) >= 2
@@ -156,8 +162,15 @@ class SceneSampler:
         pose_cam = np.concatenate([Rotation.from_matrix(R @ R_g).as_rotvec(), pose[3:]])
         trans_cam = R @ (J0 + trans) + t - J0
 
-        hand_mats = hand_materials(rng, self.model.side)
+        hand_tex, hand_tex_id = self.skin.sample(rng) if self.skin is not None else (None, None)
+        hand_mats = hand_materials(rng, self.model.side, hand_tex)
         obj_mats, obj_face_mat = object_materials(rng, mesh)
+        obj_tex, obj_tex_id = self.obj_tex.sample(rng, ref.object_id, mesh)
+        if obj_tex is not None:
+            # One textured material carries every part (the texture paints the parts).
+            obj_mats = [MaterialSpec("object", base_color=(1.0, 1.0, 1.0), texture=obj_tex,
+                                     roughness=obj_mats[0].roughness, metallic=0.0, label=LABEL_OBJECT)]
+            obj_face_mat = None
         bg, bg_path, bg_errors = self.backgrounds.sample(rng, self.split, self.camera.width, self.camera.height)
         ft = mesh.metadata.get("ft")
         meshes = [
@@ -177,6 +190,7 @@ class SceneSampler:
             "object_id": ref.object_id, "grasp_index": ref.index, "class_id": rec["synset"],
             "obj_scale": float(rec["scale"]), "z": float(z), "hand_global_rot": Rotation.from_matrix(R).as_rotvec(),
             "bg_path": bg_path, "bg_errors": bg_errors, "sh_coeffs": sh, "mano_pose_object_frame": pose,
+            "hand_texture": hand_tex_id, "obj_texture": obj_tex_id,
             "mano_trans_object_frame": trans, "grasp": g, "hand_pose_cam": pose_cam, "hand_trans_cam": trans_cam,
         }
         return SampledScene(scene=scene, hand_verts=hand_cam, hand_keypoints=kp_cam, obj_transform=T, annotations=ann)

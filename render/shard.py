@@ -158,6 +158,9 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
                            failed=sorted(failed), seconds=seconds, render_seconds=render_s)
     if failed:
         write_json(out / "shards" / f"shard_{shard_id:04d}.failed.json", {str(k): v for k, v in sorted(failed.items())})
+        first = min(failed)
+        print(f"shard {shard_id}: {len(failed)} samples failed; first, sample {first}: "
+              f"{failed[first].splitlines()[0]} (all in shards/shard_{shard_id:04d}.failed.json)")
     if all(_done(out, shard.split, i) for i in shard.indices()):
         write_completion_record(out, shard, plan, summary)
     print(summary)
