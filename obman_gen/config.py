@@ -79,6 +79,7 @@ class RenderConfig:
     device: str = "CPU"  # CPU | CUDA | OPTIX
     threads: int = 0  # Cycles threads (0 = all cores)
     jpeg_quality: int = 95
+    body: bool = True  # render the embedded body holding the hand (False: hand + object alone)
     texture_size: int = 256  # skin and object textures (texels per side); a hand spans ~100 px
     z_min: float = 0.5  # hand-root depth range (m)
     z_max: float = 0.8

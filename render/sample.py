@@ -17,6 +17,7 @@ from obman_gen.hand import load_hand_model
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.scene import Camera
 from obman_gen.seeding import derive_rng, derive_seed
+from render.body_scene import BodyCoversCamera
 from render.filters import hand_pixels, visibility
 from render.sampling import GraspIndex, SceneSampler
 
@@ -50,7 +51,7 @@ class SampleRenderer:
         self.camera = Camera(width=r.width, height=r.height, focal=480.0 * scale, cx=r.width / 2, cy=r.height / 2)
         self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
                                     self.camera, (r.z_min, r.z_max), cfg.paths.hand_textures_dir or None,
-                                    r.texture_size)
+                                    r.texture_size, body=r.body)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
 
@@ -64,7 +65,11 @@ class SampleRenderer:
         for attempt in range(r.max_attempts):
             rng = derive_rng(self.cfg.seed, stage, index, attempt)
             seed = derive_seed(self.cfg.seed, stage, index, attempt)
-            s = self.sampler.sample(rng, seed)
+            try:
+                s = self.sampler.sample(rng, seed)
+            except BodyCoversCamera as exc:
+                rejected.append({"attempt": attempt, "reason": str(exc)})
+                continue
             views = self.engine.render(s.scene, views=("HO",))
             render_s += views["HO"].render_seconds
             if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
@@ -102,7 +107,9 @@ class SampleRenderer:
             obj_scale=obj_scale, class_id=rec["synset"], sample_id=sample_id,
             obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
             extras={
-                "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"], "body_tex": None,
+                "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
+                "body_tex": "procedural" if self.cfg.render.body else None,
+                **{k: a[k] for k in ("body_pose", "body_root_rot", "body_root_trans") if k in a},
                 "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
                 "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
                 "pose": a["hand_pose_cam"].astype(np.float32),

@@ -124,7 +124,8 @@ class SceneSampler:
 
     def __init__(self, model: HandModel, lib: ObjectLibrary, grasps: GraspIndex, backgrounds, split: str,
                  camera: Camera | None = None, z_range: tuple[float, float] = (0.5, 0.8),
-                 hand_textures_dir: str | None = None, texture_size: int = 256):
+                 hand_textures_dir: str | None = None, texture_size: int = 256,
+                 body: bool = False):
         from render.texture_pool import ObjectTexturePool, SkinPool
 
         self.model, self.lib, self.grasps, self.backgrounds = model, lib, grasps, backgrounds
@@ -132,6 +133,11 @@ class SceneSampler:
         # Skin textures need the hand's UVs (the embedded hand has them; MANO files do not).
         self.skin = SkinPool(split, model, hand_textures_dir, texture_size) if model.vt is not None else None
         self.obj_tex = ObjectTexturePool(texture_size)
+        self.body = None
+        if body:
+            from render.body_scene import BodyPlacer
+
+            self.body = BodyPlacer(model, texture_size=texture_size)
         self._load = lru_cache(maxsize=32)(self.lib.load)
         # Hand faces split into palm (the wrist part) and fingers for the labels.
         self._finger_face = (model.part_labels[model.faces] != 0).sum(1) >= 2
@@ -181,6 +187,13 @@ class SceneSampler:
                      uv=mesh.metadata.get("vt"),
                      face_uv=ft),
         ]
+        body_info: dict = {}
+        if self.body is not None:
+            from render.body_scene import mean_skin
+
+            body_spec, body_info = self.body.mesh(rng, pose_cam, trans_cam,
+                                                  mean_skin(hand_tex, hand_mats[0].base_color))
+            meshes.append(body_spec)
         sh = random_sh(rng)
         scene = SceneDescription(meshes=meshes, camera=self.camera, lighting=LightingSpec(sh_coeffs=sh),
                                  background=bg, seed=seed % (2**31),
@@ -190,7 +203,7 @@ class SceneSampler:
             "object_id": ref.object_id, "grasp_index": ref.index, "class_id": rec["synset"],
             "obj_scale": float(rec["scale"]), "z": float(z), "hand_global_rot": Rotation.from_matrix(R).as_rotvec(),
             "bg_path": bg_path, "bg_errors": bg_errors, "sh_coeffs": sh, "mano_pose_object_frame": pose,
-            "hand_texture": hand_tex_id, "obj_texture": obj_tex_id,
+            "hand_texture": hand_tex_id, "obj_texture": obj_tex_id, **body_info,
             "mano_trans_object_frame": trans, "grasp": g, "hand_pose_cam": pose_cam, "hand_trans_cam": trans_cam,
         }
         return SampledScene(scene=scene, hand_verts=hand_cam, hand_keypoints=kp_cam, obj_transform=T, annotations=ann)

@@ -1,0 +1,73 @@
+"""The embedded body in a sampled scene: posed so its right wrist meets the grasping hand,
+with SMPL+H part labels, skin matched to the hand and procedural clothing."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from obman_gen.scene import MaterialSpec, MeshSpec
+from obman_gen.seeding import derive_rng
+
+
+class BodyCoversCamera(Exception):
+    """The fitted body reaches the camera plane: the attempt is rejected."""
+
+
+class BodyPlacer:
+    """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
+
+    def __init__(self, hand_model, seed: int = 0, texture_size: int = 256):
+        from obman_gen.body import build_embedded_body
+
+        self.hand = hand_model
+        self.body = build_embedded_body(seed=seed, hand=hand_model if hand_model.source == "embedded" else None)
+        self.texture_size = texture_size
+        # One material per (part label, garment) so labels stay exact and garments differ.
+        pairs = sorted(set(zip(self.body.face_labels.tolist(), self.body.face_garment.tolist())))
+        self.pairs = pairs
+        index = {p: k for k, p in enumerate(pairs)}
+        self.face_material = np.array([index[(int(l), str(g))] for l, g in
+                                       zip(self.body.face_labels, self.body.face_garment)], dtype=np.int64)
+
+    def mesh(self, rng: np.random.Generator, hand_pose_cam: np.ndarray, hand_trans_cam: np.ndarray,
+             skin_rgb: np.ndarray) -> tuple[MeshSpec, dict]:
+        """The posed body (camera frame) whose right wrist frame is the hand's.
+
+        Raises :class:`BodyCoversCamera` when no fitted pose keeps the body in front of the camera.
+        """
+        from obman_gen.body import covers_camera, fit_body_to_wrist
+        from obman_gen.textures import body_texture
+
+        wrist_R = Rotation.from_rotvec(hand_pose_cam[:3]).as_matrix()
+        wrist_t = self.hand.rest_joints[0] + hand_trans_cam  # the posed wrist joint
+        pose, root_rot, root_trans = fit_body_to_wrist(self.body, wrist_R, wrist_t, rng,
+                                                       up_hint=np.array([0.0, 1.0, 0.0]), n_candidates=4)
+        verts = self.body.pose(pose[None], root_rot[None], root_trans[None])[0][0]
+        if covers_camera(verts):
+            raise BodyCoversCamera("body_covers_camera")
+        garments = {g: (body_texture(derive_rng(0, "clothing", f"{g}/{int(rng.integers(64))}"), self.texture_size),
+                        rng.uniform(0.3, 0.8)) for g in ("shirt", "trousers", "shoes")}
+        skin = tuple(np.clip(np.asarray(skin_rgb, float), 0, 1))
+        mats = []
+        for label, garment in self.pairs:
+            if garment == "skin":
+                mats.append(MaterialSpec(f"body_{label}_skin", base_color=skin, roughness=0.55, subsurface=0.15,
+                                         label=label))
+            else:
+                tex, rough = garments[garment]
+                mats.append(MaterialSpec(f"body_{label}_{garment}", texture=tex, roughness=float(rough), label=label))
+        spec = MeshSpec("body", "body", verts, self.body.faces, mats, face_material=self.face_material,
+                        uv=self.body.vt, face_uv=self.body.ft)
+        return spec, {"body_pose": pose.astype(np.float32), "body_root_rot": root_rot.astype(np.float32),
+                      "body_root_trans": root_trans.astype(np.float32)}
+
+
+def mean_skin(texture: np.ndarray | None, fallback: tuple[float, float, float]) -> np.ndarray:
+    """The hand texture's mean skin colour as a *linear* base colour (Blender's Base Color is
+    linear; textures are sRGB), so the body's skin matches the hand."""
+    if texture is None:
+        return np.asarray(fallback, float)
+    from obman_gen.textures import mean_skin_color
+
+    c = np.asarray(mean_skin_color(texture), float).ravel()[:3]
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
