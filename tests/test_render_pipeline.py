@@ -64,9 +64,15 @@ def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):
     assert rep.samples == {"train": 3}
     meta = read_meta(sample_paths(out, "train", 0)["meta"])
     assert meta["side"] == "right" and meta["verts_3d"].shape == (hand_model.n_verts, 3)
-    segm = cv2.imread(str(sample_paths(out, "train", 0)["segm"]))
-    assert set(np.unique(segm[..., 0])) <= {0, 22, 24, 100} and (segm[..., 0] == 100).any()
-    assert not (segm[..., 1] == 100).any() and not np.isin(segm[..., 2], [22, 24]).any()
+    segms = [cv2.imread(str(sample_paths(out, "train", i)["segm"])) for i in range(3)]
+    body = set(range(1, 22)) | {23}
+    for segm in segms:
+        assert set(np.unique(segm)) <= set(range(25)) | {100}
+        assert (segm[..., 0] == 100).any() and np.isin(segm[..., 0], [22, 24]).any()
+        assert not (segm[..., 1] == 100).any()  # H: object hidden
+        assert not np.isin(segm[..., 2], list(body | {22, 24})).any()  # O: hand and body hidden
+    # The body holds the hand: its arm shows in most frames, with SMPL+H part labels.
+    assert sum(bool(set(np.unique(sg[..., 0])) & body) for sg in segms) >= 2
     assert (out / "shards" / "shard_0000.json").is_file()
     assert (out / "hand_model" / "EMBEDDED_RIGHT.pkl").is_file()
     assert (out / meta["obj_path"]).is_file() and (out / meta["obj_path"]).parent.joinpath("surface_points.pkl").is_file()
@@ -203,3 +209,13 @@ def test_visibility_filter_thresholds():
     assert v.reject_reason(61, 100, 0.4) == "hand_pixels"
     assert v.reject_reason(60, 101, 0.4) == "obj_pixels"
     assert v.reject_reason(60, 100, 0.41) == "obj_occluded"
+
+
+
+def test_body_switch_off_renders_hand_and_object_alone(planned, tmp_path):
+    out = tmp_path / "ds"
+    _render(_cfg(planned, out, n=2, extra=("render.body=false",)))
+    for i in range(2):
+        segm = cv2.imread(str(sample_paths(out, "train", i)["segm"]))
+        assert set(np.unique(segm)) <= {0, 22, 24, 100}
+        assert read_meta(sample_paths(out, "train", i)["meta"])["body_tex"] is None
