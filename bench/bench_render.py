@@ -44,10 +44,14 @@ def main() -> None:
 
         from render.shard import render_shard
 
-        s = render_shard(cfg(tmp / "ds20", 20), 0, progress=False)
-        print(f"render: {s.seconds / max(s.rendered, 1):.2f} s/sample over a {s.samples}-sample shard at 256² "
-              f"(HO+H+O with passes, 8 samples + fast OIDN, worker start included); "
-              f"pipeline/render-call time {s.seconds / s.render_seconds:.2f}; {s.rejected_attempts} rejected attempts")
+        for body in (False, True):
+            c20 = cfg(tmp / f"ds20_body{int(body)}", 20)
+            c20.render.body = body
+            s = render_shard(c20, 0, progress=False)
+            print(f"render (body {'on' if body else 'off'}): {s.seconds / max(s.rendered, 1):.2f} s/sample over a "
+                  f"{s.samples}-sample shard at 256² (HO+H+O with passes, 8 samples + fast OIDN, worker start "
+                  f"included); {s.render_seconds / max(s.rendered, 1):.2f} s/sample inside Cycles' render calls; "
+                  f"pipeline/render-call time {s.seconds / s.render_seconds:.2f}; {s.rejected_attempts} rejected attempts")
 
         from render.sample import SampleRenderer
 
