@@ -12,7 +12,7 @@ CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,
 APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
             libglvnd0 libxext6 libxcb1 libxau6 libxdmcp6 libbsd0
 
-.PHONY: setup apt demo test assets hand sheets grasps contact-zones render verify bench clean
+.PHONY: setup apt demo test assets hand sheets grasps contact-zones render verify train eval bench clean
 
 setup: $(STAMP)
 
@@ -60,6 +60,15 @@ render: setup
 
 verify: setup
 	$(CLI) verify
+
+# make train DATASET=data/obman RUN=data/runs/ref ; make eval RUN=data/runs/ref DATASET=data/obman
+DATASET ?= data/obman
+RUN     ?= data/runs/reference
+train: setup
+	$(CLI) train $(DATASET) $(RUN)
+
+eval: setup
+	$(CLI) eval $(RUN)/checkpoints/last.pt $(DATASET)
 
 bench: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -28,8 +28,6 @@ def cmd_config(cfg: Config, args: argparse.Namespace) -> int:
 
 def export_hand(cfg: Config, out_dir: Path) -> dict[str, Path]:
     """Write the hand model files in use (both sides) in MANO format under ``out_dir``."""
-    from obman_gen.hand import save_mano_pkl
-
     written = {}
     for side in ("right", "left"):
         model = _hand(cfg, side)
@@ -40,7 +38,10 @@ def export_hand(cfg: Config, out_dir: Path) -> dict[str, Path]:
             (out_dir / f"{name}.source.txt").write_text(f"{model.path}\nsha256 {model.sha256}\n")
             written[side] = Path(model.path)
         else:
-            save_mano_pkl(out_dir / name, model.to_mano_dict())
+            # Byte-identical copy, so the checksum recorded by grasps and datasets matches.
+            from obman_gen.atomic import write_bytes
+
+            write_bytes(out_dir / name, Path(model.path).read_bytes())
             written[side] = out_dir / name
     return written
 
@@ -193,6 +194,20 @@ def cmd_verify(cfg: Config, args: argparse.Namespace) -> int:
     return 0 if rep.ok and total else 1
 
 
+def cmd_train(cfg: Config, args: argparse.Namespace) -> int:
+    from obman_gen.reference.train import train_main
+
+    ns = {k: v for k, v in vars(args).items() if k not in ("command", "config", "overrides")}
+    return train_main(ns)
+
+
+def cmd_eval(cfg: Config, args: argparse.Namespace) -> int:
+    from obman_gen.reference.evaluate import eval_main
+
+    ns = {k: v for k, v in vars(args).items() if k not in ("command", "config", "overrides")}
+    return eval_main(ns)
+
+
 COMMANDS = {
     "config": (cmd_config, "print the resolved configuration as TOML"),
     "hand": (cmd_hand, "build (embedded) or check (MANO) the hand model and write its files"),
@@ -201,6 +216,8 @@ COMMANDS = {
     "contact-zones": (cmd_contact_zones, "hand contact zones over the kept grasps (manifests/contact_zones.json)"),
     "render": (cmd_render, "render shard n of the plan (all shards without --shard)"),
     "verify": (cmd_verify, "check a rendered dataset against the ObMan contract"),
+    "train": (cmd_train, "train the reference model on a rendered dataset (CPU works)"),
+    "eval": (cmd_eval, "evaluate a checkpoint: the paper's metrics beside a mean-pose/mean-object baseline"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
@@ -222,6 +239,14 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "verify":
             sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
             sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")
+        if name == "train":
+            from obman_gen.reference.train import add_train_arguments
+
+            add_train_arguments(sp)
+        if name == "eval":
+            from obman_gen.reference.evaluate import add_eval_arguments
+
+            add_eval_arguments(sp)
         if name == "grasps":
             sp.add_argument("--jobs", type=int, default=0, help="worker processes (default grasps.jobs)")
             sp.add_argument("--split", choices=("train", "val", "test"))
