@@ -62,12 +62,16 @@ class BodyPlacer:
                       "body_root_trans": root_trans.astype(np.float32)}
 
 
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """sRGB floats -> linear (Blender's Base Color is linear; textures are sRGB)."""
+    c = np.asarray(c, float)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
 def mean_skin(texture: np.ndarray | None, fallback: tuple[float, float, float]) -> np.ndarray:
-    """The hand texture's mean skin colour as a *linear* base colour (Blender's Base Color is
-    linear; textures are sRGB), so the body's skin matches the hand."""
+    """A linear base colour for the body's skin: the hand texture's mean skin colour, or ``fallback``."""
     if texture is None:
         return np.asarray(fallback, float)
     from obman_gen.textures import mean_skin_color
 
-    c = np.asarray(mean_skin_color(texture), float).ravel()[:3]
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return srgb_to_linear(np.asarray(mean_skin_color(texture), float).ravel()[:3])

@@ -109,7 +109,7 @@ class SampleRenderer:
             extras={
                 "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
                 "body_tex": "procedural" if self.cfg.render.body else None,
-                **{k: a[k] for k in ("body_pose", "body_root_rot", "body_root_trans") if k in a},
+                **{k: a[k] for k in ("body_pose", "body_root_rot", "body_root_trans", "face_rgb") if k in a},
                 "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
                 "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
                 "pose": a["hand_pose_cam"].astype(np.float32),

@@ -168,7 +168,13 @@ class SceneSampler:
         pose_cam = np.concatenate([Rotation.from_matrix(R @ R_g).as_rotvec(), pose[3:]])
         trans_cam = R @ (J0 + trans) + t - J0
 
-        hand_tex, hand_tex_id = self.skin.sample(rng) if self.skin is not None else (None, None)
+        face_rgb = None
+        if self.skin is None:
+            hand_tex, hand_tex_id = None, None
+        elif self.body is not None:
+            hand_tex, hand_tex_id, face_rgb = self.skin.matched(rng)  # skin-tone matched to the body
+        else:
+            hand_tex, hand_tex_id = self.skin.sample(rng)
         hand_mats = hand_materials(rng, self.model.side, hand_tex)
         obj_mats, obj_face_mat = object_materials(rng, mesh)
         obj_tex, obj_tex_id = self.obj_tex.sample(rng, ref.object_id, mesh)
@@ -189,10 +195,11 @@ class SceneSampler:
         ]
         body_info: dict = {}
         if self.body is not None:
-            from render.body_scene import mean_skin
+            from render.body_scene import mean_skin, srgb_to_linear
 
-            body_spec, body_info = self.body.mesh(rng, pose_cam, trans_cam,
-                                                  mean_skin(hand_tex, hand_mats[0].base_color))
+            skin = mean_skin(None, hand_mats[0].base_color) if face_rgb is None else srgb_to_linear(face_rgb)
+            body_spec, body_info = self.body.mesh(rng, pose_cam, trans_cam, skin)
+            body_info["face_rgb"] = None if face_rgb is None else np.asarray(face_rgb, np.float32)
             meshes.append(body_spec)
         sh = random_sh(rng)
         scene = SceneDescription(meshes=meshes, camera=self.camera, lighting=LightingSpec(sh_coeffs=sh),

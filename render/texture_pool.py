@@ -49,18 +49,38 @@ class SkinPool:
             raise ValueError(f"no hand textures for split {split!r}" + (f" in {folder}" if folder else ""))
 
     def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, str]:
-        """A texture and its id for this sample."""
+        """A texture and its id for this sample (no body to match)."""
         k = int(rng.integers(len(self.items)))
+        var = 0 if self.folder is not None else int(rng.integers(self.variants))
+        return self.sample_key(k, var)
+
+    def matched(self, rng: np.random.Generator) -> tuple[np.ndarray, str, np.ndarray]:
+        """ObMan's skin-tone matching: draw the body's face colour, take the 3 split textures
+        closest to it in HSV, pick one and shift its HSV toward the face colour.
+
+        Returns the shifted texture, its id, and the face colour (sRGB floats) the body uses.
+        """
+        from obman_gen.textures import match_hand_texture, mean_skin_color
+
+        if not hasattr(self, "_cands"):
+            self._cands = [self.sample_key(k, 0) for k in range(len(self.items))]
+            self._means = [mean_skin_color(t) for t, _ in self._cands]
+        # The face colour: one of the split's skin tones, slightly varied (our body's skin is procedural).
+        base = np.asarray(self._means[int(rng.integers(len(self._means)))], float)
+        face = np.clip(base * rng.uniform(0.9, 1.1) + rng.normal(scale=0.02, size=3), 0.0, 1.0)
+        k, shifted = match_hand_texture(face, [t for t, _ in self._cands], rng, k=3, means=self._means)
+        return shifted, f"{self._cands[k][1]}+matched", face
+
+    def sample_key(self, k: int, var: int) -> tuple[np.ndarray, str]:
+        """Texture ``var`` of split item ``k`` (deterministic by key)."""
         if self.folder is not None:
             item = self.items[k]
             return self.cache.get(("folder", str(item)), lambda: self.folder.load(item)), f"folder:{item}"
-        subject = self.items[k]
-        var = int(rng.integers(self.variants))
         from obman_gen.textures import skin_texture
 
-        key = (subject.subject_id, var)
-        tex = self.cache.get(key, lambda: skin_texture(subject, self.size, derive_rng(0, "skin_texture", f"{subject.subject_id}/{var}"),
-                                                      model=self.model))
+        subject = self.items[k]
+        tex = self.cache.get((subject.subject_id, var), lambda: skin_texture(
+            subject, self.size, derive_rng(0, "skin_texture", f"{subject.subject_id}/{var}"), model=self.model))
         return tex, f"procedural_skin:{subject.subject_id}/{var}"
 
 
