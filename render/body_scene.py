@@ -9,6 +9,33 @@ from obman_gen.scene import MaterialSpec, MeshSpec
 from obman_gen.seeding import derive_rng
 
 
+def cached_body(hand_model, seed: int = 0, cache_dir: str | None = None):
+    """The embedded body for this hand, built once per machine (a few seconds) and pickled in the
+    cache keyed by the body generator's source and the hand file's checksum."""
+    import hashlib
+    import pickle
+    from pathlib import Path
+
+    import obman_gen.body as body_pkg
+    from obman_gen.atomic import write_pickle
+    from obman_gen.body import build_embedded_body
+    from obman_gen.hand.embedded_file import default_cache_dir
+
+    h = hashlib.sha256(hand_model.sha256.encode() + str(seed).encode())
+    for f in sorted(Path(body_pkg.__file__).parent.glob("*.py")):
+        h.update(f.read_bytes())
+    path = Path(cache_dir or default_cache_dir()) / "body" / f"embedded_body_{h.hexdigest()[:16]}.pkl"
+    if path.is_file():
+        try:
+            with open(path, "rb") as fh:
+                return pickle.load(fh)
+        except Exception:  # a damaged cache entry is rebuilt
+            pass
+    body = build_embedded_body(seed=seed, hand=hand_model if hand_model.source == "embedded" else None)
+    write_pickle(path, body, protocol=4)
+    return body
+
+
 class BodyCoversCamera(Exception):
     """The fitted body reaches the camera plane: the attempt is rejected."""
 
@@ -16,11 +43,9 @@ class BodyCoversCamera(Exception):
 class BodyPlacer:
     """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
 
-    def __init__(self, hand_model, seed: int = 0, texture_size: int = 256):
-        from obman_gen.body import build_embedded_body
-
+    def __init__(self, hand_model, seed: int = 0, texture_size: int = 256, cache_dir: str | None = None):
         self.hand = hand_model
-        self.body = build_embedded_body(seed=seed, hand=hand_model if hand_model.source == "embedded" else None)
+        self.body = cached_body(hand_model, seed, cache_dir)
         self.texture_size = texture_size
         # One material per (part label, garment) so labels stay exact and garments differ.
         pairs = sorted(set(zip(self.body.face_labels.tolist(), self.body.face_garment.tolist())))
