@@ -52,6 +52,9 @@ def main() -> None:
                   f"{s.samples}-sample shard at 256² (HO+H+O with passes, 8 samples + fast OIDN, worker start "
                   f"included); {s.render_seconds / max(s.rendered, 1):.2f} s/sample inside Cycles' render calls; "
                   f"pipeline/render-call time {s.seconds / s.render_seconds:.2f}; {s.rejected_attempts} rejected attempts")
+            rec = json.loads((tmp / f"ds20_body{int(body)}" / "shards" / "shard_0000.json").read_text())
+            shares = {k: f"{100 * v / rec['n_attempts']:.0f}%" for k, v in sorted(rec["rejections"].items())}
+            print(f"  attempts {rec['n_attempts']} for {rec['n_samples']} samples; rejected by filter: {shares}")
 
         from render.sample import SampleRenderer
 

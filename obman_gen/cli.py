@@ -124,7 +124,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     import copy
 
     from obman_gen.dataset.verify import verify_dataset
-    from obman_gen.viz.sheets import samples_sheet
+    from obman_gen.viz.sheets import realism_sheet, samples_sheet
     from render.shard import render_shard
 
     rcfg = copy.deepcopy(cfg)
@@ -133,6 +133,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     r.n_train, r.n_val, r.n_test, r.shard_size = cfg.demo.render_samples, 0, 0, cfg.demo.render_samples
     render_shard(rcfg, 0)
     print(f"wrote {samples_sheet(root / 'obman', root / 'samples_sheet.png')}")
+    print(f"wrote {realism_sheet(root / 'obman', root / 'realism_sheet.png')}")
     rep = verify_dataset(root / "obman", hand=_hand(cfg))
     print(f"verify: {sum(rep.samples.values())} samples, {len(rep.problems)} problems")
     write_resolved_config(cfg, root)

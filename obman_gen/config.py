@@ -95,7 +95,7 @@ class DemoConfig:
     out_dir: str = "data/demo"
     per_category: int = 4  # objects built per category
     grasp_objects_per_category: int = 1  # objects planned per category
-    render_samples: int = 16  # samples rendered (train split)
+    render_samples: int = 32  # samples rendered (train split)
     jobs: int = 2
 
 

@@ -183,3 +183,22 @@ def samples_sheet(root: str | os.PathLike, out_path: str | os.PathLike, split: s
         axes[row, 0].text(2, 12, f"{i} {meta.get('category', '')}", fontsize=6, color="w")
     fig.tight_layout()
     return _save(fig, out_path)
+
+
+def realism_sheet(root: str | os.PathLike, out_path: str | os.PathLike, split: str = "train",
+                  n: int = 32, n_cols: int = 8) -> Path:
+    """A grid of HO images (hand, body, object, background) to judge realism at a glance."""
+    import cv2
+
+    from obman_gen.dataset.layout import sample_paths
+
+    root = Path(root)
+    idx = sorted(int(p.stem) for p in (root / split / "meta").glob("*.pkl"))[:n]
+    n_rows = max(1, int(np.ceil(len(idx) / n_cols)))
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(1.6 * n_cols, 1.6 * n_rows), squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
+    for ax, i in zip(axes.flat, idx):
+        ax.imshow(cv2.cvtColor(cv2.imread(str(sample_paths(root, split, i)["rgb"])), cv2.COLOR_BGR2RGB))
+    fig.subplots_adjust(wspace=0.02, hspace=0.02, left=0, right=1, top=1, bottom=0)
+    return _save(fig, out_path)
