@@ -43,9 +43,16 @@ class BodyCoversCamera(Exception):
 class BodyPlacer:
     """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
 
-    def __init__(self, hand_model, seed: int = 0, texture_size: int = 256, cache_dir: str | None = None):
+    def __init__(self, hand_model, seed: int = 0, texture_size: int = 256, cache_dir: str | None = None,
+                 mocap: str | None = None, split: str = "train"):
         self.hand = hand_model
         self.body = cached_body(hand_model, seed, cache_dir)
+        self.split = split
+        self.mocap = None
+        if mocap:
+            from obman_gen.body.mocap import MocapPoses
+
+            self.mocap = MocapPoses([mocap])
         self.texture_size = texture_size
         # One material per (part label, garment) so labels stay exact and garments differ.
         pairs = sorted(set(zip(self.body.face_labels.tolist(), self.body.face_garment.tolist())))
@@ -65,7 +72,10 @@ class BodyPlacer:
 
         wrist_R = Rotation.from_rotvec(hand_pose_cam[:3]).as_matrix()
         wrist_t = self.hand.rest_joints[0] + hand_trans_cam  # the posed wrist joint
-        pose, root_rot, root_trans = fit_body_to_wrist(self.body, wrist_R, wrist_t, rng,
+        base = None
+        if self.mocap is not None:  # a MoCap frame of this split (SMPL+H body pose) mapped by joint name
+            base = pose_from_smplh(self.body.joint_names, self.mocap.sample(rng, self.split))
+        pose, root_rot, root_trans = fit_body_to_wrist(self.body, wrist_R, wrist_t, rng, base_pose=base,
                                                        up_hint=np.array([0.0, 1.0, 0.0]), n_candidates=4)
         verts = self.body.pose(pose[None], root_rot[None], root_trans[None])[0][0]
         if covers_camera(verts):
@@ -100,3 +110,11 @@ def mean_skin(texture: np.ndarray | None, fallback: tuple[float, float, float]) 
     from obman_gen.textures import mean_skin_color
 
     return srgb_to_linear(np.asarray(mean_skin_color(texture), float).ravel()[:3])
+
+
+def pose_from_smplh(joint_names, smplh_body_pose: np.ndarray) -> np.ndarray:
+    """(J,3) embedded-body pose from a (21,3) SMPL+H body pose (joints 1..21), by joint name."""
+    from obman_gen.body.smplh import SMPLH_JOINT_NAMES
+
+    src = {n: smplh_body_pose[k - 1] for k, n in enumerate(SMPLH_JOINT_NAMES[1:22], start=1)}
+    return np.stack([np.asarray(src.get(n, np.zeros(3)), float) for n in joint_names])

@@ -51,7 +51,8 @@ class SampleRenderer:
         self.camera = Camera(width=r.width, height=r.height, focal=480.0 * scale, cx=r.width / 2, cy=r.height / 2)
         self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
                                     self.camera, (r.z_min, r.z_max), cfg.paths.hand_textures_dir or None,
-                                    r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None)
+                                    r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None,
+                                    mocap=cfg.paths.mocap or None)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
 

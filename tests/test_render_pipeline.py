@@ -219,3 +219,24 @@ def test_body_switch_off_renders_hand_and_object_alone(planned, tmp_path):
         segm = cv2.imread(str(sample_paths(out, "train", i)["segm"]))
         assert set(np.unique(segm)) <= {0, 22, 24, 100}
         assert read_meta(sample_paths(out, "train", i)["meta"])["body_tex"] is None
+
+
+def test_mocap_poses_drive_the_body(planned, tmp_path):
+    """With an AMASS-style file, body poses come from its frames (mapped by joint name)."""
+    rng = np.random.default_rng(0)
+    poses = np.zeros((30, 156))
+    poses[:, 3 + 3 * 15: 3 + 3 * 16] = [0.0, 0.0, -0.6]  # left shoulder lowered in every frame
+    from obman_gen.body.mocap import split_of
+
+    # Sequences are split by file name: take the first name that lands in train.
+    name = next(f"seq{k}.npz" for k in range(100) if split_of(tmp_path / f"seq{k}.npz") == "train")
+    mocap = tmp_path / name
+    np.savez(mocap, poses=poses + rng.normal(scale=0.01, size=poses.shape), mocap_framerate=30)
+    out = tmp_path / "ds"
+    _render(_cfg(planned, out, n=2, extra=(f"paths.mocap={json.dumps(str(mocap))}",)))
+    from obman_gen.body import JOINT_NAMES
+
+    k = JOINT_NAMES.index("left_shoulder")
+    for i in range(2):
+        meta = read_meta(sample_paths(out, "train", i)["meta"])
+        np.testing.assert_allclose(meta["body_pose"][k], [0.0, 0.0, -0.6], atol=0.05)
