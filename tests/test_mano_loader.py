@@ -10,6 +10,7 @@ import pytest
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
+from chumpy_pickle import pickle_with_chumpy
 from obman_gen.hand import MANOFileError, load_hand_model, read_mano_pkl, save_mano_pkl
 from obman_gen.hand.mirror import mirror_model, mirror_pose
 from obman_gen.hand.model import model_from_dict
@@ -48,44 +49,6 @@ def _fake_model(seed: int = 0) -> dict:
     }
 
 
-def _pickle_with_chumpy(data: dict) -> bytes:
-    """Pickle ``data`` with shapedirs/v_template as chumpy-style objects, as the release does."""
-    ch_mod = types.ModuleType("chumpy.ch")
-    re_mod = types.ModuleType("chumpy.reordering")
-
-    class Ch:  # state is the instance dict, as chumpy's __getstate__ returns
-        pass
-
-    class Select:
-        pass
-
-    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
-    Select.__module__, Select.__qualname__ = "chumpy.reordering", "Select"
-    ch_mod.Ch, re_mod.Select = Ch, Select
-    saved = {k: sys.modules.get(k) for k in ("chumpy", "chumpy.ch", "chumpy.reordering")}
-    sys.modules.update({"chumpy": types.ModuleType("chumpy"), "chumpy.ch": ch_mod, "chumpy.reordering": re_mod})
-    try:
-        d = dict(data)
-        sd = np.asarray(d["shapedirs"])
-        perm = np.random.default_rng(1).permutation(sd.size)
-        base = Ch()
-        base.__dict__.update(x=np.empty(sd.size), _dirty_vars=set())
-        base.x[perm] = sd.ravel()  # Select picks a.ravel()[idxs] back into order
-        sel = Select()
-        sel.__dict__.update(a=base, idxs=perm, preferred_shape=sd.shape)
-        d["shapedirs"] = sel
-        vt = Ch()
-        vt.__dict__.update(x=np.asarray(d["v_template"]))
-        d["v_template"] = vt
-        return pickle.dumps(d, protocol=2)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
-
-
 @pytest.fixture(scope="module")
 def fake():
     return _fake_model()
@@ -93,7 +56,7 @@ def fake():
 
 @pytest.fixture()
 def mano_dir(tmp_path, fake):
-    (tmp_path / "MANO_RIGHT.pkl").write_bytes(_pickle_with_chumpy(fake))
+    (tmp_path / "MANO_RIGHT.pkl").write_bytes(pickle_with_chumpy(fake))
     return tmp_path
 
 

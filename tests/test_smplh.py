@@ -6,6 +6,7 @@ import sys
 import types
 
 import numpy as np
+from chumpy_pickle import pickle_with_chumpy
 import pytest
 import scipy.sparse
 from scipy.spatial.transform import Rotation
@@ -206,50 +207,12 @@ def test_missing_model_names_path_and_source(tmp_path):
         load_smplh(tmp_path, "female")
 
 
-def _pickle_with_chumpy(data: dict) -> bytes:
-    ch_mod = types.ModuleType("chumpy.ch")
-    re_mod = types.ModuleType("chumpy.reordering")
-
-    class Ch:
-        pass
-
-    class Select:
-        pass
-
-    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
-    Select.__module__, Select.__qualname__ = "chumpy.reordering", "Select"
-    ch_mod.Ch, re_mod.Select = Ch, Select
-    saved = {k: sys.modules.get(k) for k in ("chumpy", "chumpy.ch", "chumpy.reordering")}
-    sys.modules.update({"chumpy": types.ModuleType("chumpy"), "chumpy.ch": ch_mod, "chumpy.reordering": re_mod})
-    try:
-        d = dict(data)
-        sd = np.asarray(d["shapedirs"])
-        perm = np.random.default_rng(1).permutation(sd.size)
-        base = Ch()
-        base.__dict__.update(x=np.empty(sd.size))
-        base.x[perm] = sd.ravel()
-        sel = Select()
-        sel.__dict__.update(a=base, idxs=perm, preferred_shape=sd.shape)
-        d["shapedirs"] = sel
-        for k in ("v_template", "weights", "posedirs"):
-            c = Ch()
-            c.__dict__.update(x=np.asarray(d[k]))
-            d[k] = c
-        d["J_regressor"] = scipy.sparse.csc_matrix(d["J_regressor"])
-        for k in ("hands_componentsl", "hands_componentsr", "hands_meanl", "hands_meanr"):
-            d.pop(k)  # the release's plain SMPL+H pkl has no hand PCA
-        return pickle.dumps(d, protocol=2)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
-
-
 def test_chumpy_pickle_loads_through_fallback(tmp_path, fake):
     (tmp_path / "smplh").mkdir()
-    (tmp_path / "smplh" / "SMPLH_male.pkl").write_bytes(_pickle_with_chumpy(fake))  # release naming
+    (tmp_path / "smplh" / "SMPLH_male.pkl").write_bytes(pickle_with_chumpy(
+        {**fake, "J_regressor": scipy.sparse.csc_matrix(fake["J_regressor"])},
+        as_ch=("v_template", "weights", "posedirs"),
+        drop=("hands_componentsl", "hands_componentsr", "hands_meanl", "hands_meanr")))  # release naming
     cache = tmp_path / "cache"
     b = load_smplh(tmp_path, "male", cache_dir=cache)
     assert "chumpy" not in sys.modules
