@@ -44,8 +44,16 @@ class BodyPlacer:
     """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
 
     def __init__(self, hand_model, seed: int = 0, texture_size: int = 256, cache_dir: str | None = None,
-                 mocap: str | None = None, split: str = "train"):
+                 mocap: str | None = None, split: str = "train", textures_dir: str | None = None):
         self.hand = hand_model
+        self.textures = None
+        if textures_dir:  # user clothing/body textures, split like the hand textures
+            from obman_gen.textures import TextureFolder
+
+            self.textures = TextureFolder(textures_dir)
+            self.texture_items = list(self.textures.split(split))
+            if not self.texture_items:
+                raise ValueError(f"{textures_dir}: no body textures for split {split!r}")
         self.body = cached_body(hand_model, seed, cache_dir)
         self.split = split
         self.mocap = None
@@ -80,8 +88,15 @@ class BodyPlacer:
         verts = self.body.pose(pose[None], root_rot[None], root_trans[None])[0][0]
         if covers_camera(verts):
             raise BodyCoversCamera("body_covers_camera")
-        garments = {g: (body_texture(derive_rng(0, "clothing", f"{g}/{int(rng.integers(64))}"), self.texture_size),
-                        rng.uniform(0.3, 0.8)) for g in ("shirt", "trousers", "shoes")}
+        garments, tex_ids = {}, {}
+        for g in ("shirt", "trousers", "shoes"):
+            if self.textures is not None:
+                item = self.texture_items[int(rng.integers(len(self.texture_items)))]
+                tex, tex_ids[g] = self.textures.load(item), f"folder:{item}"
+            else:
+                key = f"{g}/{int(rng.integers(64))}"
+                tex, tex_ids[g] = body_texture(derive_rng(0, "clothing", key), self.texture_size), f"procedural:{key}"
+            garments[g] = (tex, rng.uniform(0.3, 0.8))
         skin = tuple(np.clip(np.asarray(skin_rgb, float), 0, 1))
         mats = []
         for label, garment in self.pairs:
@@ -94,7 +109,7 @@ class BodyPlacer:
         spec = MeshSpec("body", "body", verts, self.body.faces, mats, face_material=self.face_material,
                         uv=self.body.vt, face_uv=self.body.ft)
         return spec, {"body_pose": pose.astype(np.float32), "body_root_rot": root_rot.astype(np.float32),
-                      "body_root_trans": root_trans.astype(np.float32)}
+                      "body_root_trans": root_trans.astype(np.float32), "body_tex": tex_ids}
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:

@@ -52,7 +52,7 @@ class SampleRenderer:
         self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
                                     self.camera, (r.z_min, r.z_max), cfg.paths.hand_textures_dir or None,
                                     r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None,
-                                    mocap=cfg.paths.mocap or None)
+                                    mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
 
@@ -109,7 +109,7 @@ class SampleRenderer:
             obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
             extras={
                 "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
-                "body_tex": "procedural" if self.cfg.render.body else None,
+                "body_tex": a.get("body_tex"),
                 **{k: a[k] for k in ("body_pose", "body_root_rot", "body_root_trans", "face_rgb") if k in a},
                 "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
                 "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),

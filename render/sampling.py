@@ -125,7 +125,8 @@ class SceneSampler:
     def __init__(self, model: HandModel, lib: ObjectLibrary, grasps: GraspIndex, backgrounds, split: str,
                  camera: Camera | None = None, z_range: tuple[float, float] = (0.5, 0.8),
                  hand_textures_dir: str | None = None, texture_size: int = 256,
-                 body: bool = False, cache_dir: str | None = None, mocap: str | None = None):
+                 body: bool = False, cache_dir: str | None = None, mocap: str | None = None,
+                 body_textures_dir: str | None = None):
         from render.texture_pool import ObjectTexturePool, SkinPool
 
         self.model, self.lib, self.grasps, self.backgrounds = model, lib, grasps, backgrounds
@@ -137,7 +138,8 @@ class SceneSampler:
         if body:
             from render.body_scene import BodyPlacer
 
-            self.body = BodyPlacer(model, texture_size=texture_size, cache_dir=cache_dir, mocap=mocap, split=split)
+            self.body = BodyPlacer(model, texture_size=texture_size, cache_dir=cache_dir, mocap=mocap, split=split,
+                                   textures_dir=body_textures_dir)
         self._load = lru_cache(maxsize=32)(self.lib.load)
         # Hand faces split into palm (the wrist part) and fingers for the labels.
         self._finger_face = (model.part_labels[model.faces] != 0).sum(1) >= 2

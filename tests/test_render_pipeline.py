@@ -240,3 +240,20 @@ def test_mocap_poses_drive_the_body(planned, tmp_path):
     for i in range(2):
         meta = read_meta(sample_paths(out, "train", i)["meta"])
         np.testing.assert_allclose(meta["body_pose"][k], [0.0, 0.0, -0.6], atol=0.05)
+
+
+
+def test_user_body_textures_dress_the_body(planned, tmp_path):
+    folder = tmp_path / "body_tex"
+    for subject in ("alice", "bob", "carol", "dave", "erin"):
+        (folder / subject).mkdir(parents=True)
+        cv2.imwrite(str(folder / subject / "cloth.png"), np.full((32, 32, 3), (30, 30, 200), np.uint8))
+    out = tmp_path / "ds"
+    from obman_gen.textures import TextureFolder
+
+    if not TextureFolder(folder).split("train"):
+        pytest.skip("no subject hashed into train")
+    _render(_cfg(planned, out, n=2, extra=(f"paths.body_textures_dir={json.dumps(str(folder))}",)))
+    for i in range(2):
+        tex = read_meta(sample_paths(out, "train", i)["meta"])["body_tex"]
+        assert all(v.startswith("folder:") for v in tex.values())
