@@ -28,7 +28,7 @@ class EnergyParams:
     w_quality: float = 5.0
     mu: float = 0.5
     n_edges_search: int = 4  # coarser cones during search; full 8 for the final quality
-    max_quality_contacts: int = 6
+    max_quality_contacts: int = 4
 
 
 def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
