@@ -161,9 +161,15 @@ class EmbeddedPhotos:
         return sorted(n for n, (s, _) in self._paths.items() if s == split)
 
     def load(self, key: str) -> np.ndarray:
+        # PIL rather than cv2: two bundled PNGs carry an sRGB profile libpng warns about on every read.
+        from PIL import Image
+
         path = self._paths[key][1]
-        img = decode_image(path.read_bytes(), str(path))
-        return img
+        try:
+            with Image.open(path) as im:
+                return np.asarray(im.convert("RGB"))
+        except OSError as exc:
+            raise BackgroundError(f"{path}: not a decodable image ({exc})") from exc
 
     def path_of(self, key: str) -> str:
         return f"embedded:{key}"
