@@ -257,3 +257,28 @@ def test_user_body_textures_dress_the_body(planned, tmp_path):
     for i in range(2):
         tex = read_meta(sample_paths(out, "train", i)["meta"])["body_tex"]
         assert all(v.startswith("folder:") for v in tex.values())
+
+
+def test_loader_reads_rendered_dataset(planned, tmp_path):
+    """The torch loader on a dataset the pipeline rendered: annotations line up with the pixels."""
+    from obman_gen.data import ObManDataset
+
+    out = tmp_path / "ds"
+    _render(_cfg(planned, out, n=2, extra=("render.body=false",)))
+    ds = ObManDataset(out, split="train", mode="all")
+    assert len(ds) == 2
+    item = ds[0]
+    meta = read_meta(sample_paths(out, "train", 0)["meta"])
+    np.testing.assert_allclose(item["joints2d"].numpy(), meta["coords_2d"], atol=1e-4)
+    K = item["K"].numpy().astype(np.float64)
+    pts = item["obj_points_cv"].numpy().astype(np.float64)
+    uv = pts @ K.T
+    uv = np.rint(uv[:, :2] / uv[:, 2:]).astype(int)
+    h, w = item["obj_mask"].shape
+    ok = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    # Surface points may be hidden by the hand in HO, so test against the O view's mask.
+    o_mask = cv2.imread(str(sample_paths(out, "train", 0)["segm"]))[..., 2] == 100
+    o_mask = cv2.dilate(o_mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert ok.any() and o_mask[uv[ok, 1], uv[ok, 0]].mean() > 0.95  # (objects may leave the frame)
+    depth = item["depth"].numpy()
+    assert depth[item["hand_mask"].numpy()].min() > 0.3 and depth.max() < 1.2
