@@ -124,10 +124,10 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
             proc.start()
             seen: set[int] = set()
             while True:
-                try:
-                    kind, i, payload = queue.get(timeout=600)
+                try:  # poll, so a worker that dies without a word (killed, segfault) is noticed quickly
+                    kind, i, payload = queue.get(timeout=5)
                 except Exception:
-                    if not proc.is_alive():
+                    if not proc.is_alive() and queue.empty():
                         break
                     continue
                 if kind == "exit":
