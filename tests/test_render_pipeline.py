@@ -282,3 +282,47 @@ def test_loader_reads_rendered_dataset(planned, tmp_path):
     assert ok.any() and o_mask[uv[ok, 1], uv[ok, 0]].mean() > 0.95  # (objects may leave the frame)
     depth = item["depth"].numpy()
     assert depth[item["hand_mask"].numpy()].min() > 0.3 and depth.max() < 1.2
+
+
+def _spawned_children() -> list[int]:
+    me = os.getpid()
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == me and b"multiprocessing" in cmd and b"resource_tracker" not in cmd:
+            pids.append(int(d.name))
+    return pids
+
+
+def test_dead_worker_is_replaced_and_the_shard_completes(planned, tmp_path):
+    """SIGKILL the render worker mid-shard: the runner starts a new one for the rest."""
+    import threading
+
+    from render.shard import render_shard
+
+    out = tmp_path / "ds"
+    cfg = _cfg(planned, out, n=6, extra=("render.body=false",))
+    result = []
+    th = threading.Thread(target=lambda: result.append(render_shard(cfg, 0, progress=False)))
+    th.start()
+    meta_dir = out / "train" / "meta"
+    deadline = time.time() + 240
+    while time.time() < deadline and not (meta_dir.is_dir() and any(meta_dir.glob("*.pkl"))):
+        time.sleep(0.2)
+    killed = _spawned_children()
+    assert killed, "no worker process found"
+    for pid in killed:
+        os.kill(pid, signal.SIGKILL)
+    done_at_kill = len(list(meta_dir.glob("*.pkl")))
+    th.join(timeout=400)
+    assert done_at_kill < 6, "the worker finished before it was killed; the test proves nothing"
+    assert result and not result[0].failed and result[0].rendered == 6
+    rep = verify_dataset(out)
+    assert rep.ok, rep.problems
+    assert rep.samples == {"train": 6}
