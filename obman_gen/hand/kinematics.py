@@ -8,8 +8,9 @@ from the rest joint positions so left and right models come out consistent.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from obman_gen.hand.schema import JOINT_NAMES
+from obman_gen.hand.schema import JOINT_NAMES, N_JOINTS as _N_JOINTS
 
 # (flexion, abduction, twist) limits in radians per joint level; MCP/PIP/DIP for fingers,
 # CMC/MCP/IP for the thumb. Broad anatomical ranges (hyperextension slightly allowed).
@@ -70,23 +71,40 @@ def derive_joint_axes(
     return axes, limits
 
 
+# Joint angles <-> MANO axis-angle. A finger joint's local rotation is composed from angles
+# about its rest axes (f, a, t) as R = R_f(flexion) @ R_a(abduction) @ R_t(twist): intrinsic
+# 'XYZ' Euler angles in the basis (f, a, t), flexion outermost (fixed to the parent bone).
+def _finger_axes(joint_axes: np.ndarray) -> np.ndarray:
+    joint_axes = np.asarray(joint_axes, dtype=np.float64)
+    return joint_axes[1:] if joint_axes.shape[0] == _N_JOINTS else joint_axes
+
+
 def pose_from_dofs(angles: np.ndarray, joint_axes: np.ndarray) -> np.ndarray:
-    """Angles about joint axes -> MANO axis-angle.
+    """Joint angles (B,15,3) [flexion, abduction, twist] (rad) -> (B,45) MANO axis-angle.
 
     Args:
-        angles: (B,15,3) radians about each finger joint's [flexion, abduction, twist].
-        joint_axes: (15,3,3) those axes (rows) for joints 1..15, rest frame.
-
+        angles: (B,15,3) or (15,3), joints 1..15 in MANO order.
+        joint_axes: (16,3,3) (or (15,3,3) for joints 1..15), rows f, a, t in the rest frame.
     Returns:
-        (B,45) axis-angle per joint; the rotation is R = R_flex · R_abd · R_twist.
+        (B,45) axis-angle of joints 1..15 in their parent frames (a (45,) for a (15,3) input).
     """
-    from scipy.spatial.transform import Rotation
-
-    from obman_gen.hand.lbs import rodrigues
-
     angles = np.asarray(angles, dtype=np.float64)
-    B = angles.shape[0]
-    R = np.broadcast_to(np.eye(3), (B, 15, 3, 3)).copy()
-    for a in range(3):
-        R = R @ rodrigues(angles[..., a, None] * joint_axes[:, a])
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(B, 45)
+    single = angles.ndim == 2
+    angles = angles.reshape(-1, _N_JOINTS - 1, 3)
+    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)  # (15,3,3): columns f, a, t
+    local = Rotation.from_euler("XYZ", angles.reshape(-1, 3)).as_matrix().reshape(-1, _N_JOINTS - 1, 3, 3)
+    R = basis[None] @ local @ np.swapaxes(basis, 1, 2)[None]
+    out = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(-1, 3 * (_N_JOINTS - 1))
+    return out[0] if single else out
+
+
+def dofs_from_pose(pose: np.ndarray, joint_axes: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`pose_from_dofs`: (B,45) axis-angle -> (B,15,3) angles (rad)."""
+    pose = np.asarray(pose, dtype=np.float64)
+    single = pose.ndim == 1
+    pose = pose.reshape(-1, _N_JOINTS - 1, 3)
+    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)
+    R = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, _N_JOINTS - 1, 3, 3)
+    local = np.swapaxes(basis, 1, 2)[None] @ R @ basis[None]
+    out = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_euler("XYZ").reshape(-1, _N_JOINTS - 1, 3)
+    return out[0] if single else out

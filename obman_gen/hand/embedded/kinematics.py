@@ -14,46 +14,10 @@ as in an anatomical MCP joint.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from ..kinematics import _finger_axes, dofs_from_pose, pose_from_dofs  # noqa: F401  (re-exported)
 from ..lbs import lbs
 from ..schema import N_JOINTS, PARENTS
-
-
-def _finger_axes(joint_axes: np.ndarray) -> np.ndarray:
-    joint_axes = np.asarray(joint_axes, dtype=np.float64)
-    return joint_axes[1:] if joint_axes.shape[0] == N_JOINTS else joint_axes
-
-
-def pose_from_dofs(angles: np.ndarray, joint_axes: np.ndarray) -> np.ndarray:
-    """Joint angles (B,15,3) [flexion, abduction, twist] (rad) -> (B,45) MANO axis-angle.
-
-    Args:
-        angles: (B,15,3) or (15,3), joints 1..15 in MANO order.
-        joint_axes: (16,3,3) (or (15,3,3) for joints 1..15), rows f, a, t in the rest frame.
-    Returns:
-        (B,45) axis-angle of joints 1..15 in their parent frames (a (45,) for a (15,3) input).
-    """
-    angles = np.asarray(angles, dtype=np.float64)
-    single = angles.ndim == 2
-    angles = angles.reshape(-1, N_JOINTS - 1, 3)
-    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)  # (15,3,3): columns f, a, t
-    local = Rotation.from_euler("XYZ", angles.reshape(-1, 3)).as_matrix().reshape(-1, N_JOINTS - 1, 3, 3)
-    R = basis[None] @ local @ np.swapaxes(basis, 1, 2)[None]
-    out = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(-1, 3 * (N_JOINTS - 1))
-    return out[0] if single else out
-
-
-def dofs_from_pose(pose: np.ndarray, joint_axes: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`pose_from_dofs`: (B,45) axis-angle -> (B,15,3) angles (rad)."""
-    pose = np.asarray(pose, dtype=np.float64)
-    single = pose.ndim == 1
-    pose = pose.reshape(-1, N_JOINTS - 1, 3)
-    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)
-    R = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, N_JOINTS - 1, 3, 3)
-    local = np.swapaxes(basis, 1, 2)[None] @ R @ basis[None]
-    out = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_euler("XYZ").reshape(-1, N_JOINTS - 1, 3)
-    return out[0] if single else out
 
 
 def posed_points(J: np.ndarray, pose45: np.ndarray, points: np.ndarray, point_joint: np.ndarray,
