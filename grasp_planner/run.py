@@ -81,7 +81,7 @@ def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerPara
     t0 = time.perf_counter()
     mesh = lib.load(object_id)
     if not mesh.is_watertight:
-        raise ValueError(f"{rec['mesh']}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
+        raise ValueError(f"{lib.mesh_path(object_id)}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
     kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
     doc = {
         "object_id": object_id, "object_cat": rec["category"], "object_scale": rec["scale"],

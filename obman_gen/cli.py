@@ -209,6 +209,34 @@ def cmd_eval(cfg: Config, args: argparse.Namespace) -> int:
     return eval_main(ns)
 
 
+def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
+    from obman_gen.launch import LaunchError, launch
+
+    shards = None
+    if args.shards:
+        try:
+            shards = _int_ranges(args.shards)
+        except ValueError:
+            print(f"obman-gen launch: --shards wants ids and ranges like 0,3,5-9, got {args.shards!r}", file=sys.stderr)
+            return 2
+    try:
+        s = launch(cfg, args.stage, args.engine, address=args.address, jobs=args.jobs, retries=args.retries,
+                   recycle=args.recycle, batch=args.batch, cpus_per_task=args.cpus_per_task, split=args.split,
+                   category=args.category, limit=args.limit, shards=shards)
+    except (LaunchError, RuntimeError) as exc:
+        print(f"obman-gen launch: {exc}", file=sys.stderr)
+        return 2
+    return 0 if s.ok else 1
+
+
+def _int_ranges(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.strip().partition("-")
+        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return out
+
+
 COMMANDS = {
     "config": (cmd_config, "print the resolved configuration as TOML"),
     "hand": (cmd_hand, "build (embedded) or check (MANO) the hand model and write its files"),
@@ -216,6 +244,7 @@ COMMANDS = {
     "grasps": (cmd_grasps, "plan grasps for the objects of the manifest (manifests/grasps/)"),
     "contact-zones": (cmd_contact_zones, "hand contact zones over the kept grasps (manifests/contact_zones.json)"),
     "render": (cmd_render, "render shard n of the plan (all shards without --shard)"),
+    "launch": (cmd_launch, "run grasps or render over a local process pool or a Ray cluster (resumable)"),
     "verify": (cmd_verify, "check a rendered dataset against the ObMan contract"),
     "train": (cmd_train, "train the reference model on a rendered dataset (CPU works)"),
     "eval": (cmd_eval, "evaluate a checkpoint: the paper's metrics beside a mean-pose/mean-object baseline"),
@@ -237,6 +266,24 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "render":
             sp.add_argument("--shard", type=int, help="shard id (default: every shard in turn)")
             sp.add_argument("--in-process", action="store_true", help="render in this process (no worker recycling)")
+        if name == "launch":
+            sp.add_argument("stage", choices=("grasps", "render"))
+            sp.add_argument("--engine", choices=("local", "ray"), default="local",
+                            help="local: a process pool here; ray: one task per object batch / shard on Ray")
+            sp.add_argument("--address", help="Ray cluster address (e.g. auto or ray://head:10001); "
+                                              "default: start a local Ray instance")
+            sp.add_argument("--jobs", type=int, default=0, help="local workers / local Ray CPUs (default: all cores)")
+            sp.add_argument("--retries", type=int, default=2, help="retries per task after a crash or error")
+            sp.add_argument("--recycle", type=int, default=None,
+                            help="tasks per worker process before it is replaced (render default: "
+                                 "render.recycle_every / render.shard_size)")
+            sp.add_argument("--batch", type=int, default=1, help="grasps: objects per task")
+            sp.add_argument("--cpus-per-task", dest="cpus_per_task", type=float, default=1.0,
+                            help="ray: CPUs reserved per task (Cycles threads follow)")
+            sp.add_argument("--shards", help="render: shard ids, e.g. 0,3,5-9 (default: all)")
+            sp.add_argument("--split", choices=("train", "val", "test"), help="grasps: only this split")
+            sp.add_argument("--category", help="grasps: only this category")
+            sp.add_argument("--limit", type=int, help="grasps: at most this many objects")
         if name == "verify":
             sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
             sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")

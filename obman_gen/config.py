@@ -66,6 +66,9 @@ class GraspsConfig:
     simulate: bool = True  # pybullet displacement of kept grasps
 
 
+RENDER_DEVICES = ("CPU", "CUDA", "OPTIX", "HIP", "ONEAPI", "METAL", "AUTO")
+
+
 @dataclass
 class RenderConfig:
     n_train: int = 200  # samples per split (ObMan: 141K / 6K / 6K)
@@ -76,7 +79,7 @@ class RenderConfig:
     height: int = 256
     cycles_samples: int = 8
     denoise: bool = True  # OpenImageDenoise, fast prefilter
-    device: str = "CPU"  # CPU | CUDA | OPTIX
+    device: str = "CPU"  # CPU | CUDA | OPTIX | HIP | ONEAPI | METAL | AUTO (the best GPU found, else CPU)
     threads: int = 0  # Cycles threads (0 = all cores)
     jpeg_quality: int = 95
     body: bool = True  # render the embedded body holding the hand (False: hand + object alone)
@@ -118,8 +121,8 @@ class Config:
         fr = self.objects.split_fractions
         if len(fr) != 3 or any(f < 0 for f in fr) or abs(sum(fr) - 1.0) > 1e-6:
             raise ConfigError(f"objects.split_fractions must be 3 non-negative numbers summing to 1, got {fr}")
-        if self.render.device.upper() not in ("CPU", "CUDA", "OPTIX"):
-            raise ConfigError(f"render.device must be CPU, CUDA or OPTIX, got {self.render.device!r}")
+        if self.render.device.upper() not in RENDER_DEVICES:
+            raise ConfigError(f"render.device must be one of {', '.join(RENDER_DEVICES)}, got {self.render.device!r}")
         if self.render.shard_size < 1:
             raise ConfigError("render.shard_size must be >= 1")
         if self.seed < 0:

@@ -21,6 +21,26 @@ SENSOR_WIDTH_MM = 32.0
 GPU_DEVICES = ("CUDA", "OPTIX", "HIP", "ONEAPI", "METAL")
 
 
+AUTO_ORDER = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
+
+
+def available_gpus() -> dict[str, list[str]]:
+    """GPU devices Cycles finds, by backend: ``{"CUDA": ["NVIDIA H100 ..."], ...}`` (empty lists when none)."""
+    import bpy
+
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    found: dict[str, list[str]] = {}
+    for backend in GPU_DEVICES:
+        try:
+            prefs.compute_device_type = backend
+        except TypeError:  # this build has no such backend
+            continue
+        prefs.refresh_devices() if hasattr(prefs, "refresh_devices") else prefs.get_devices()
+        found[backend] = [d.name for d in prefs.devices if d.type == backend]
+    prefs.compute_device_type = "NONE"
+    return found
+
+
 def configure_device(scene, device: str = "CPU") -> list[str]:
     """Make Cycles render ``scene`` on ``device`` ('CPU', 'CUDA', 'OPTIX', ...); returns the devices used.
 
@@ -29,6 +49,9 @@ def configure_device(scene, device: str = "CPU") -> list[str]:
     import bpy
 
     device = device.upper()
+    if device == "AUTO":  # the fastest backend that has a device here, else the CPU
+        found = available_gpus()
+        device = next((d for d in AUTO_ORDER if found.get(d)), "CPU")
     if device == "CPU":
         scene.cycles.device = "CPU"
         return ["CPU"]

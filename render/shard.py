@@ -17,7 +17,7 @@ import traceback
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from obman_gen.atomic import write_json
 from obman_gen.config import Config, load_config
@@ -83,8 +83,12 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue) -> None:
     queue.put(("exit", -1, None))
 
 
-def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: bool = False) -> ShardSummary:
-    """Render every missing sample of shard ``shard_id``; write the completion record when complete."""
+def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: bool = False,
+                 on_sample: Callable[[int, bool], None] | None = None) -> ShardSummary:
+    """Render every missing sample of shard ``shard_id``; write the completion record when complete.
+
+    ``on_sample(index, ok)`` is called after each sample (a cluster-wide progress bar listens there).
+    """
     from tqdm import tqdm
 
     plan = load_or_create_plan(cfg)
@@ -111,6 +115,8 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
             except Exception as exc:
                 failed[i] = f"{type(exc).__name__}: {exc}"
             bar.update(1)
+            if on_sample:
+                on_sample(i, i in infos)
         renderer.close()
     else:
         chunk = cfg.render.recycle_every or len(todo) or 1
@@ -141,6 +147,8 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
                 else:
                     failed[i] = payload
                 bar.update(1)
+                if on_sample:
+                    on_sample(i, kind == "ok")
             proc.join()
             lost = [i for i in batch if i not in seen]
             if lost:  # the worker died mid-batch: its unfinished samples go round again, once

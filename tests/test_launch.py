@@ -1,0 +1,160 @@
+"""`obman-gen launch` on a local process pool and on a local Ray instance: real grasp planning
+and real Blender renders at tiny sizes, workers killed mid-shard, poisoned objects, resume."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from grasp_planner.planner import PlannerParams
+from grasp_planner.run import plan_manifest
+from obman_gen.config import load_config
+from obman_gen.dataset.verify import verify_dataset
+from obman_gen.launch import LaunchError, launch
+from obman_gen.objects.manifest import build_object_manifest
+
+pytestmark = pytest.mark.timeout(900)
+
+TINY_PLANNER = ("grasps.n_chains=8", "grasps.n_steps=60", "grasps.simulate=false")
+TINY_RENDER = ("render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
+               "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.n_val=0", "render.n_test=0")
+
+
+def _manifest(root: Path, per_category: int, categories=("can", "bottle")) -> Path:
+    man = root / "manifests"
+    build_object_manifest(out_dir=man, mesh_dir=root / "meshes", base_seed=0, per_category=per_category,
+                          categories=categories, split_fractions=(1.0, 0.0, 0.0), verbose=False)
+    return man
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory, hand_model):
+    """Two train objects with planned grasps, for the render launches."""
+    root = tmp_path_factory.mktemp("launch")
+    man = _manifest(root, 3)
+    p = PlannerParams(simulate=False)
+    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
+    ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
+    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=ids, params=p)
+    return root
+
+
+def _sets(man: Path, out: Path, extra=()) -> list[str]:
+    return [f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}", *extra]
+
+
+def _worker_pids(marker: bytes, parent: int | None = None) -> list[int]:
+    """Processes whose command line contains ``marker`` (and, if given, whose parent is ``parent``)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if marker in cmd and (parent is None or ppid == parent):
+            pids.append(int(d.name))
+    return pids
+
+
+def _poison(man: Path) -> str:
+    """Overwrite the first object's mesh with garbage; returns its id."""
+    from obman_gen.objects.library import ObjectLibrary
+
+    lib = ObjectLibrary(man / "objects.jsonl")
+    oid = lib.ids()[0]
+    lib.mesh_path(oid).write_text("v 0 0 0\nthis is not an obj file\nf 1 2 99\n")
+    return oid
+
+
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_poisoned_object_fails_only_its_task(tmp_path, engine, hand_model):
+    man = _manifest(tmp_path, 2, categories=("can",))
+    poisoned = _poison(man)
+    cfg = load_config(None, _sets(man, tmp_path / "ds", TINY_PLANNER))
+    s = launch(cfg, "grasps", engine, jobs=2, retries=1, progress=False)
+    ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]]
+    assert s.tasks == len(ids) == 2 and s.units_done == 1 and s.failed_units == 1 and not s.failed_tasks
+    fails = [json.loads(x) for x in (man / "grasps" / "failed.jsonl").read_text().splitlines()]
+    assert [f["object_id"] for f in fails] == [poisoned]
+    assert "000000.obj" in fails[0]["error"] or "mesh" in fails[0]["error"], fails
+    good = [i for i in ids if i != poisoned]
+    from grasp_planner.grasp_file import grasp_path, read_grasp_file
+
+    doc = read_grasp_file(grasp_path(man / "grasps", good[0]))
+    assert doc["object_id"] == good[0] and doc["grasps"]
+    assert not grasp_path(man / "grasps", poisoned).exists()
+    # Resume: only the poisoned object is tried again.
+    s2 = launch(cfg, "grasps", engine, jobs=2, retries=0, progress=False)
+    assert s2.tasks == 1 and s2.skipped == 1 and s2.units_done == 0
+
+
+def _launch_cmd(planned: Path, out: Path, engine: str, n_shards: int, shard_size: int) -> list[str]:
+    sets = _sets(planned / "manifests", out, TINY_RENDER + (f"render.n_train={n_shards * shard_size}",
+                                                            f"render.shard_size={shard_size}"))
+    return [sys.executable, "-m", "obman_gen.cli", *(f"--set={s}" for s in sets), "launch", "render",
+            "--engine", engine, "--jobs", "1", "--retries", "2"]
+
+
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_worker_killed_mid_shard_is_retried_exact_counts(planned, tmp_path, engine):
+    """SIGKILL the worker rendering a shard: the task is retried, resumes, and the dataset is exact."""
+    out = tmp_path / "ds"
+    n_shards, size = 2, 3
+    proc = subprocess.Popen(_launch_cmd(planned, out, engine, n_shards, size), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    meta_dir = out / "train" / "meta"
+    deadline = time.time() + 300
+    while time.time() < deadline and not (meta_dir.is_dir() and any(meta_dir.glob("*.pkl"))):
+        time.sleep(0.1)
+    marker = b"ray::_ray_task" if engine == "ray" else b"multiprocessing.spawn"
+    victims = _worker_pids(marker, parent=None if engine == "ray" else proc.pid)
+    victims = [p for p in victims if b"resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes()]
+    assert victims, "no worker process found to kill"
+    done_at_kill = len(list(meta_dir.glob("*.pkl")))
+    for pid in victims:
+        os.kill(pid, signal.SIGKILL)
+    try:
+        log, _ = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert done_at_kill < n_shards * size, "every sample was done before the kill; the test proves nothing"
+    assert proc.returncode == 0, log
+    assert "retrying render/shard_" in log, log
+    rep = verify_dataset(out)
+    assert rep.ok, rep.problems
+    assert rep.samples == {"train": n_shards * size}
+    for k in range(n_shards):
+        rec = json.loads((out / "shards" / f"shard_{k:04d}.json").read_text())
+        assert rec["n_samples"] == size and len(rec["meta_sha256"]) == size
+    # No sample was written twice: each index has exactly one file per kind.
+    for kind in ("rgb", "segm", "depth", "meta"):
+        names = [p.stem for p in (out / "train" / kind).iterdir() if not p.name.startswith(".")]
+        assert sorted(names) == sorted(set(names)) and len(names) == n_shards * size, (kind, names)
+    # Launching again finds everything done and writes nothing.
+    mtimes = {p: p.stat().st_mtime_ns for p in meta_dir.iterdir()}
+    res = subprocess.run(_launch_cmd(planned, out, engine, n_shards, size), capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert f"0 tasks, {n_shards} shards already done" in res.stdout
+    assert mtimes == {p: p.stat().st_mtime_ns for p in meta_dir.iterdir()}
+
+
+def test_gpu_asked_for_but_absent_is_a_clear_error(planned, tmp_path):
+    code = "import json; from render.blender_scene import available_gpus; print(json.dumps(available_gpus()))"
+    found = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout.splitlines()[-1])
+    if found.get("CUDA"):
+        pytest.skip("this machine has a CUDA device")
+    cfg = load_config(None, _sets(planned / "manifests", tmp_path / "ds", TINY_RENDER + ("render.device=CUDA",
+                                                                                          "render.n_train=2")))
+    with pytest.raises(LaunchError, match="no CUDA device"):
+        launch(cfg, "render", "local", jobs=1, progress=False)
+    assert not (tmp_path / "ds" / "train").exists()  # nothing rendered
