@@ -149,3 +149,24 @@ def test_left_hand_plans_mirror_image_grasps(left_hand_model):
     assert kept and kept[0].epsilon > 0
     verts = left_hand_model.forward(pose=kept[0].mano_pose[None], trans=kept[0].trans[None]).verts[0]
     assert np.abs(trimesh.proximity.signed_distance(mesh, verts)).min() < 0.003
+
+
+def test_rebuilt_hand_with_rounding_noise_is_accepted_but_another_geometry_is_not(hand_model):
+    """The embedded hand rebuilt elsewhere differs in its last bits (new sha256): its grasps still
+    apply. A hand whose geometry really differs (0.1 mm) is refused."""
+    import dataclasses
+
+    from grasp_planner.grasp_file import hand_record
+
+    doc = {"hand": hand_record(hand_model), "object_mesh": {"sha256": "abc"}, "object_id": "o"}
+    rng = np.random.default_rng(0)
+    noisy = dataclasses.replace(hand_model, sha256="0" * 64,
+                                v_template=hand_model.v_template + 1e-13 * rng.standard_normal(hand_model.v_template.shape),
+                                J_regressor=hand_model.J_regressor * (1 + 1e-7 * rng.standard_normal(hand_model.J_regressor.shape)))
+    check_compatible(doc, noisy, "abc")
+    other = dataclasses.replace(hand_model, sha256="1" * 64, v_template=hand_model.v_template * 1.001)
+    with pytest.raises(GraspFileError, match="re-plan"):
+        check_compatible(doc, other, "abc")
+    legacy = {**doc, "hand": {k: v for k, v in doc["hand"].items() if k != "signature"}}
+    with pytest.raises(GraspFileError, match="re-plan"):  # no signature: bytes must match
+        check_compatible(legacy, noisy, "abc")
