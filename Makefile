@@ -7,6 +7,9 @@ CONFIG ?=
 SET    ?=
 JOBS   ?= 1
 SHARD  ?=
+ENGINE ?=
+ADDRESS ?=
+LAUNCH := launch --engine $(ENGINE) $(if $(ADDRESS),--address $(ADDRESS))
 CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,$(SET),--set $(s))
 
 APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
@@ -48,15 +51,17 @@ assets: setup
 sheets: setup
 	$(CLI) sheets
 
+# make grasps ENGINE=local|ray [ADDRESS=auto] spreads the objects over a process pool or a Ray cluster.
 grasps: setup
-	$(CLI) grasps --jobs $(JOBS)
+	$(if $(ENGINE),$(CLI) $(LAUNCH) grasps $(if $(filter-out 1,$(JOBS)),--jobs $(JOBS)),$(CLI) grasps --jobs $(JOBS))
 
 contact-zones: setup
 	$(CLI) contact-zones
 
 # make render SHARD=n renders shard n of manifests/render_plan.json; without SHARD, all shards.
+# make render ENGINE=local|ray [ADDRESS=auto] renders every unfinished shard over many workers.
 render: setup
-	$(CLI) render $(if $(SHARD),--shard $(SHARD))
+	$(if $(ENGINE),$(CLI) $(LAUNCH) render $(if $(SHARD),--shards $(SHARD)),$(CLI) render $(if $(SHARD),--shard $(SHARD)))
 
 verify: setup
 	$(CLI) verify

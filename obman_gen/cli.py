@@ -176,6 +176,10 @@ def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
     from render.shard import render_shard
 
     plan = load_or_create_plan(cfg)
+    if args.plan:  # for cluster scripts: the shard count, without rendering
+        n = len(shards_of(plan))
+        print(f"{n} shards (0..{n - 1}) in {Path(cfg.paths.manifests_dir) / 'render_plan.json'}")
+        return 0
     ids = [args.shard] if args.shard is not None else [s.shard for s in shards_of(plan)]
     failed = 0
     for k in ids:
@@ -266,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "render":
             sp.add_argument("--shard", type=int, help="shard id (default: every shard in turn)")
             sp.add_argument("--in-process", action="store_true", help="render in this process (no worker recycling)")
+            sp.add_argument("--plan", action="store_true", help="write manifests/render_plan.json, print the shard count, render nothing")
         if name == "launch":
             sp.add_argument("stage", choices=("grasps", "render"))
             sp.add_argument("--engine", choices=("local", "ray"), default="local",
