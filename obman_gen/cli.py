@@ -213,6 +213,13 @@ def cmd_eval(cfg: Config, args: argparse.Namespace) -> int:
     return eval_main(ns)
 
 
+def cmd_experiment(cfg: Config, args: argparse.Namespace) -> int:
+    from obman_gen.reference.experiment import experiment_main
+
+    ns = {k: v for k, v in vars(args).items() if k not in ("command", "config", "overrides")}
+    return experiment_main(ns)
+
+
 def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
     from obman_gen.launch import LaunchError, launch
 
@@ -252,6 +259,7 @@ COMMANDS = {
     "verify": (cmd_verify, "check a rendered dataset against the ObMan contract"),
     "train": (cmd_train, "train the reference model on a rendered dataset (CPU works)"),
     "eval": (cmd_eval, "evaluate a checkpoint: the paper's metrics beside a mean-pose/mean-object baseline"),
+    "experiment": (cmd_experiment, "train in two stages (contact loss) and evaluate: the dataset's validation table"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
@@ -300,6 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
             from obman_gen.reference.evaluate import add_eval_arguments
 
             add_eval_arguments(sp)
+        if name == "experiment":
+            from obman_gen.reference.experiment import add_experiment_arguments
+
+            add_experiment_arguments(sp)
         if name == "grasps":
             sp.add_argument("--jobs", type=int, default=0, help="worker processes (default grasps.jobs)")
             sp.add_argument("--split", choices=("train", "val", "test"))

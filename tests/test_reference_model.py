@@ -359,3 +359,37 @@ def test_train_resume_and_evaluate(tmp_path, hand_model, fake):
         assert "displacement_mm" in m[name] and "intersection_cm3" in m[name]
     md = (out / "eval_test" / "metrics.md").read_text()
     assert "| model |" in md and "| baseline |" in md and "object_chamfer_mm2" in md
+
+
+def test_experiment_runs_two_stages_with_control_and_resumes(tmp_path, hand_model):
+    """`obman-gen experiment` on a fabricated on-disk dataset: three runs, their evaluations, the
+    results table with its checks; run again, nothing is retrained or re-evaluated."""
+    from obman_gen.data.fabricate import fabricate_dataset
+    from obman_gen.reference.experiment import run_experiment
+
+    root = tmp_path / "ds"
+    for split, ids in (("train", range(8)), ("val", range(8, 10)), ("test", range(10, 14))):
+        fabricate_dataset(root, split, ids, size=64, n_verts=hand_model.n_verts)
+    kw = dict(epochs=1, contact_epochs=1, image_size=32, batch_size=4, max_physics_samples=1, simulate=False,
+              verbose=False)
+    doc = run_experiment(root, tmp_path / "run", **kw)
+    rows = doc["rows"]
+    assert list(rows) == ["baseline (mean pose / mean object)", "stage 1 (no contact loss)",
+                          "stage 1 + more epochs, contact loss", "stage 1 + more epochs, no contact loss"]
+    assert rows["stage 1 (no contact loss)"]["epochs"] == 1 and rows["stage 1 + more epochs, contact loss"]["epochs"] == 2
+    assert all(math.isfinite(r["hand_error_mm"]) for r in rows.values())
+    for name in ("stage1", "contact", "control"):
+        assert (tmp_path / "run" / name / "eval_test" / "metrics.json").is_file()
+    c = doc["checks"]["hand_error_below_baseline"]
+    base, s1 = rows["baseline (mean pose / mean object)"]["hand_error_mm"], rows["stage 1 (no contact loss)"]["hand_error_mm"]
+    assert c["stage1_vs_baseline"] == pytest.approx(1 - s1 / base) and c["pass"] == (1 - s1 / base >= 0.3)
+    md = (tmp_path / "run" / "results.md").read_text()
+    assert "| baseline (mean pose / mean object) |" in md and "target ≥ 30%" in md
+    # Control and contact runs started from stage 1's weights.
+    ck = torch.load(tmp_path / "run" / "contact" / "checkpoints" / "epoch_0002.pt", weights_only=False)
+    assert [e["contact_weight"] for e in ck["history"]["epochs"]] == [0.0, 10.0]
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "run").rglob("*.pt")}
+    metrics = {p: p.stat().st_mtime_ns for p in (tmp_path / "run").rglob("metrics.json")}
+    run_experiment(root, tmp_path / "run", **kw)
+    assert stamps == {p: p.stat().st_mtime_ns for p in (tmp_path / "run").rglob("*.pt")}
+    assert metrics == {p: p.stat().st_mtime_ns for p in (tmp_path / "run").rglob("metrics.json")}
