@@ -15,7 +15,7 @@ CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,
 APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
             libglvnd0 libxext6 libxcb1 libxau6 libxdmcp6 libbsd0
 
-.PHONY: setup apt demo test assets hand sheets grasps contact-zones render verify train eval bench clean
+.PHONY: setup apt demo test assets hand sheets grasps contact-zones render verify train eval experiment bench clean
 
 setup: $(STAMP)
 
@@ -75,7 +75,17 @@ train: setup
 eval: setup
 	$(CLI) eval $(RUN)/checkpoints/last.pt $(DATASET)
 
+# The dataset's validation: stage 1, contact fine-tuning and a control, evaluated (RUN/results.md).
+experiment: setup
+	$(CLI) experiment $(DATASET) $(RUN)
+
+# make bench: a quick run of every benchmark, one table (a few minutes); make bench-full: every
+# bench/bench_*.py script at full size, each with its own detailed output.
 bench: setup
+	$(PY) bench/run_all.py
+
+.PHONY: bench-full
+bench-full: setup
 	@for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 clean:

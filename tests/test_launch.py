@@ -97,6 +97,22 @@ def test_poisoned_object_fails_only_its_task(tmp_path, engine, hand_model):
     assert s2.tasks == 1 and s2.skipped == 1 and s2.units_done == 0
 
 
+@pytest.mark.parametrize("engine", ["local", "ray"])
+def test_workers_are_recycled_after_n_tasks(tmp_path, engine):
+    """recycle=1: every task gets a fresh worker process (Blender leaks across scenes)."""
+    man = _manifest(tmp_path, 2, categories=("can",))
+    cfg = load_config(None, _sets(man, tmp_path / "ds", ("grasps.n_chains=2", "grasps.n_steps=5",
+                                                         "grasps.simulate=false")))
+    s = launch(cfg, "grasps", engine, jobs=1, recycle=1, progress=False)
+    pids = [p for v in s.worker_pids.values() for p in v]
+    assert s.tasks == 2 and len(pids) == 2 and len(set(pids)) == 2, s.worker_pids
+    if engine == "local":  # without recycling, one worker does both
+        for f in (man / "grasps").rglob("*.json"):
+            f.unlink()
+        s = launch(cfg, "grasps", engine, jobs=1, recycle=0, progress=False)
+        assert len({p for v in s.worker_pids.values() for p in v}) == 1, s.worker_pids
+
+
 def _launch_cmd(planned: Path, out: Path, engine: str, n_shards: int, shard_size: int) -> list[str]:
     sets = _sets(planned / "manifests", out, TINY_RENDER + (f"render.n_train={n_shards * shard_size}",
                                                             f"render.shard_size={shard_size}"))

@@ -42,6 +42,7 @@ class LaunchSummary:
     failed_units: int = 0
     retries: int = 0
     seconds: float = 0.0
+    worker_pids: dict[str, list[int]] = field(default_factory=dict)  # per task, one pid per attempt
 
     @property
     def ok(self) -> bool:
@@ -134,6 +135,7 @@ def launch(cfg: Config, stage: str, engine: str = "local", *, address: str | Non
         if hasattr(eng, "close"):
             eng.close()
     summary.retries = len(bar.retries)
+    summary.worker_pids = dict(bar.pids)
     by_key = {t.key: t for t in tasks}
     unit_failures: list[dict] = []
     for key, res in results.items():

@@ -19,6 +19,7 @@ class Progress:
     def __init__(self, total: int, unit: str, desc: str, enabled: bool | None = None):
         self.bar = tqdm(total=total, unit=unit, desc=desc, disable=None if enabled is None else not enabled)
         self.starts: Counter = Counter()
+        self.pids: dict[str, list[int]] = {}  # worker process of each attempt, per task
         self.retries: list[tuple[str, str]] = []
         self.units = 0
         self.t0 = time.perf_counter()
@@ -26,6 +27,7 @@ class Progress:
     def event(self, kind: str, key: str, n: int) -> None:
         if kind == "start":
             self.starts[key] += 1
+            self.pids.setdefault(key, []).append(n)
         elif kind == "unit":
             self.units += n
             self.bar.update(n)
