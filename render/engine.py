@@ -150,7 +150,7 @@ class BlenderEngine:
             bpy.data.scenes.remove(self.scene)
             raise
         self.lighting = WorldLighting(self.scene)
-        self.materials = MaterialCache(prefix=f"{self.name}_")
+        self.materials = MaterialCache(prefix=f"{self.name}_", tmp_dir=os.path.join(self.tmp_dir, "textures"))
         self.meshes = MeshCache(self.scene, prefix=f"{self.name}_")
         self.n_samples = 0
         self._closed = False

@@ -6,8 +6,17 @@ segmentation label, which Cycles' Material Index pass returns exactly.
 
 Texture convention: ``MaterialSpec.texture`` is an (H,W,3) uint8 sRGB image with row 0 at
 the top; UV (0,0) is the texture's bottom-left corner (OBJ / OpenGL / Blender convention).
+
+Textures reach Cycles as image *files* with a new name per change (uncompressed PNG on the
+engine's tmpfs directory). With persistent data Cycles caches a generated image's pixels by
+datablock, so rewriting an image it has ever seen renders stale pixels, and a new datablock
+can land on a freed one's address and hit the same cache entry (measured, bpy 5.0.1: every
+dataset sample showed the first two objects' textures). File images are keyed by path.
 """
 from __future__ import annotations
+
+import os
+import tempfile
 
 import numpy as np
 
@@ -28,22 +37,39 @@ def texture_pixels(tex: np.ndarray) -> np.ndarray:
     return px.ravel()
 
 
-def _remove_images(e) -> None:
+def texture_uint8(tex: np.ndarray) -> np.ndarray:
+    """(H,W,3) uint8 RGB from an (H,W), (H,W,3|4) uint8 or float [0,1] image."""
+    tex = np.asarray(tex)
+    if tex.ndim == 2:
+        tex = np.repeat(tex[..., None], 3, axis=2)
+    tex = tex[..., :3]
+    if tex.dtype != np.uint8:
+        tex = np.clip(np.rint(tex * 255.0), 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(tex)
+
+
+def _remove_image(img) -> None:
+    """Delete a texture image datablock and its file."""
     import bpy
 
-    for img in (e.image, e.spare):
-        if img is not None:
-            bpy.data.images.remove(img)
-    e.image = e.spare = None
+    path = bpy.path.abspath(img.filepath)
+    bpy.data.images.remove(img)
+    if path and os.path.isfile(path):
+        os.remove(path)
+
+
+def _remove_images(e) -> None:
+    if e.image is not None:
+        _remove_image(e.image)
+    e.image = None
 
 
 class _Entry:
-    __slots__ = ("material", "bsdf", "tex_node", "image", "spare", "texture")
+    __slots__ = ("material", "bsdf", "tex_node", "image", "texture")
 
     def __init__(self, material, bsdf, tex_node):
         self.material, self.bsdf, self.tex_node = material, bsdf, tex_node
-        self.image = None  # the image the texture node shows
-        self.spare = None  # the other buffer, written at the next texture change
+        self.image = None  # the image the texture node shows (a file under the cache's tmp_dir)
         self.texture: np.ndarray | None = None  # a copy of the texture last written
 
 
@@ -58,8 +84,9 @@ class MaterialCache:
 
     POOL_MAX = 64  # free materials kept for reuse; more are deleted
 
-    def __init__(self, prefix: str):
+    def __init__(self, prefix: str, tmp_dir: str | None = None):
         self.prefix = prefix
+        self.tmp_dir = tmp_dir or tempfile.mkdtemp(prefix="obman_gen_tex_")
         self.entries: dict[str, _Entry] = {}
         self.free: list[_Entry] = []
         self._n_images = 0
@@ -102,23 +129,21 @@ class MaterialCache:
             nt.links.new(e.tex_node.outputs["Color"], e.bsdf.inputs["Base Color"])
         if e.texture is not None and e.texture.shape == tex.shape and np.array_equal(e.texture, tex):
             return
-        # Double buffering: write the new pixels into the image the node does *not* show and
-        # switch the node to it. With persistent data Cycles never sees pixels rewritten in an
-        # image it is using (measured, bpy 5.0.1), while creating a new image per change leaks
-        # ~0.1 MB per sample inside Cycles; two images per material swapped keep memory flat.
-        h, w = tex.shape[:2]
-        spare = e.spare
-        if spare is None or tuple(spare.size) != (w, h):
-            if spare is not None:
-                bpy.data.images.remove(spare)
-            spare = bpy.data.images.new(f"{e.material.name}_tex{self._n_images}", w, h, alpha=False)
-            self._n_images += 1
-            spare.colorspace_settings.name = "sRGB"
-            spare.use_fake_user = True  # the idle buffer has no user: keep orphans_purge off it
-        spare.pixels.foreach_set(texture_pixels(tex))
-        spare.update()
-        e.tex_node.image = spare
-        e.spare, e.image = e.image, spare
+        import cv2
+
+        self._n_images += 1
+        path = os.path.join(self.tmp_dir, f"{e.material.name}_tex{self._n_images}.png")
+        os.makedirs(self.tmp_dir, exist_ok=True)
+        if not cv2.imwrite(path, texture_uint8(tex)[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 0]):
+            raise OSError(f"could not write the texture file {path}")
+        img = bpy.data.images.load(path, check_existing=False)
+        img.colorspace_settings.name = "sRGB"
+        img.use_fake_user = True  # kept off orphans_purge until replaced
+        old = e.image
+        e.tex_node.image = img
+        e.image = img
+        if old is not None:  # the previous render is done with it
+            _remove_image(old)
         e.texture = np.array(tex, copy=True)
 
     def get(self, spec, key: str | None = None):

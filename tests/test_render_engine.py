@@ -246,6 +246,27 @@ def test_texture_uv_orientation(engine):
     assert np.all(g[:, 1] > g[:, 0] + 50) and np.all(g[:, 1] > g[:, 2] + 50)
 
 
+def test_every_new_texture_shows_not_a_cached_one(engine):
+    """A run of distinct textures on one material, with the object hidden in between (the H view)
+    as in a dataset run: each render shows the texture of its own scene. (Cycles' persistent data
+    caches an image's pixels by datablock; rewriting an image it has seen renders stale pixels.)"""
+    colours = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 0), (0, 255, 255), (255, 0, 0), (255, 0, 255)]
+    v, f, uv = quad(-0.2, 0.2, -0.2, 0.2, -0.5)
+    hv, hf = uv_sphere((0.3, 0.3, -0.6), 0.05)
+    for k, c in enumerate(colours):
+        tex = np.zeros((8, 8, 3), np.uint8)
+        tex[:] = c
+        tex[0, 0] = (k * 30, 0, 0)  # distinct arrays even when the colour repeats
+        spec = MeshSpec("tex", "object", v, f, [MaterialSpec("texmat", texture=tex, roughness=1.0, specular=0.0,
+                                                             label=100)], uv=uv, face_uv=f)
+        hand = MeshSpec("h", "hand", hv, hf, [mat("hm", 22)])
+        out = engine.render(SceneDescription([hand, spec], camera=CAM), views=("HO", "O", "H"))
+        for view in ("HO", "O"):
+            px = out[view].rgb[14:34, 14:34].reshape(-1, 3).astype(int).mean(0)
+            want = np.array(c) > 0
+            assert np.all(px[want] > 120) and np.all(px[~want] < 60), (k, view, c, px)
+
+
 def test_gpu_request_without_gpu_is_a_clear_error():
     from render.engine import BlenderEngine
     import bpy
