@@ -18,6 +18,7 @@ from obman_gen.config import load_config
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.launch import LaunchError, launch
 from obman_gen.objects.manifest import build_object_manifest
+from procs import worker_pids
 
 pytestmark = pytest.mark.timeout(900)
 
@@ -47,22 +48,6 @@ def planned(tmp_path_factory, hand_model):
 
 def _sets(man: Path, out: Path, extra=()) -> list[str]:
     return [f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}", *extra]
-
-
-def _worker_pids(marker: bytes, parent: int | None = None) -> list[int]:
-    """Processes whose command line contains ``marker`` (and, if given, whose parent is ``parent``)."""
-    pids = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == os.getpid():
-            continue
-        try:
-            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            cmd = (d / "cmdline").read_bytes()
-        except (OSError, IndexError, ValueError):
-            continue
-        if marker in cmd and (parent is None or ppid == parent):
-            pids.append(int(d.name))
-    return pids
 
 
 def _poison(man: Path) -> str:
@@ -132,8 +117,7 @@ def test_worker_killed_mid_shard_is_retried_exact_counts(planned, tmp_path, engi
     while time.time() < deadline and not (meta_dir.is_dir() and any(meta_dir.glob("*.pkl"))):
         time.sleep(0.1)
     marker = b"ray::_ray_task" if engine == "ray" else b"multiprocessing.spawn"
-    victims = _worker_pids(marker, parent=None if engine == "ray" else proc.pid)
-    victims = [p for p in victims if b"resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes()]
+    victims = worker_pids(marker, parent=None if engine == "ray" else proc.pid)
     assert victims, "no worker process found to kill"
     done_at_kill = len(list(meta_dir.glob("*.pkl")))
     for pid in victims:

@@ -285,19 +285,9 @@ def test_loader_reads_rendered_dataset(planned, tmp_path):
 
 
 def _spawned_children() -> list[int]:
-    me = os.getpid()
-    pids = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            cmd = (d / "cmdline").read_bytes()
-        except (OSError, IndexError, ValueError):
-            continue
-        if ppid == me and b"multiprocessing" in cmd and b"resource_tracker" not in cmd:
-            pids.append(int(d.name))
-    return pids
+    from procs import worker_pids
+
+    return worker_pids(b"multiprocessing", parent=os.getpid())
 
 
 def test_dead_worker_is_replaced_and_the_shard_completes(planned, tmp_path):
