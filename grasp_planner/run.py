@@ -107,6 +107,19 @@ def _is_done(path: Path, model: HandModel, mesh_sha: str) -> bool:
         return False
 
 
+def count_kept(grasps_dir: str | os.PathLike, ids: list[str]) -> tuple[int, int, int]:
+    """Over the grasp files of ``ids`` that exist: (grasps kept, objects with >= 2, grasps with epsilon > 0)."""
+    kept = with2 = eps_pos = 0
+    for oid in ids:
+        p = grasp_path(grasps_dir, oid)
+        if p.is_file():
+            g = read_grasp_file(p)["grasps"]
+            kept += len(g)
+            with2 += len(g) >= 2
+            eps_pos += sum(x["epsilon"] > 0 for x in g)
+    return kept, with2, eps_pos
+
+
 def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, base_seed: int, side: str = "right",
                   mano_dir: str | None = None, cache_dir: str | None = None, split: str | None = None,
                   category: str | None = None, ids: list[str] | None = None, limit: int | None = None,
@@ -160,15 +173,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
         fail_path = grasps_dir / "failed.jsonl"
         old = fail_path.read_text() if fail_path.is_file() else ""
         write_text(fail_path, old + "".join(json.dumps(f) + "\n" for f in failures))
-    # Count over every selected object's file (resumed ones included).
-    kept = with2 = eps_pos = 0
-    for oid in todo_ids:
-        p = grasp_path(grasps_dir, oid)
-        if p.is_file():
-            g = read_grasp_file(p)["grasps"]
-            kept += len(g)
-            with2 += len(g) >= 2
-            eps_pos += sum(x["epsilon"] > 0 for x in g)
+    kept, with2, eps_pos = count_kept(grasps_dir, todo_ids)
     summary = GraspRunSummary(objects=len(todo_ids), planned=len(results), resumed=resumed, failed=len(failures),
                               kept=kept, objects_with_2=with2, share_eps_positive=eps_pos / max(kept, 1),
                               seconds=time.perf_counter() - t0)

@@ -84,10 +84,12 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue) -> None:
 
 
 def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: bool = False,
-                 on_sample: Callable[[int, bool], None] | None = None) -> ShardSummary:
+                 on_sample: Callable[[int, bool], None] | None = None, renderer=None) -> ShardSummary:
     """Render every missing sample of shard ``shard_id``; write the completion record when complete.
 
     ``on_sample(index, ok)`` is called after each sample (a cluster-wide progress bar listens there).
+    ``renderer``: a :class:`render.sample.SampleRenderer` of this config and the shard's split to
+    render with in this process (kept open: a worker reuses it across shards).
     """
     from tqdm import tqdm
 
@@ -105,10 +107,11 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
     infos: dict[int, dict] = {}
     failed: dict[int, str] = {}
     bar = tqdm(total=len(todo), desc=f"shard {shard_id} ({shard.split})", unit="sample", disable=not progress or None)
-    if in_process:
+    if in_process or renderer is not None:
         from render.sample import SampleRenderer
 
-        renderer = SampleRenderer(cfg, shard.split)
+        own = renderer is None
+        renderer = SampleRenderer(cfg, shard.split) if own else renderer
         for i in todo:
             try:
                 infos[i] = renderer.render_index(i)
@@ -117,7 +120,8 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
             bar.update(1)
             if on_sample:
                 on_sample(i, i in infos)
-        renderer.close()
+        if own:
+            renderer.close()
     else:
         chunk = cfg.render.recycle_every or len(todo) or 1
         ctx = mp.get_context("spawn")

@@ -152,6 +152,13 @@ def launch(cfg: Config, stage: str, engine: str = "local", *, address: str | Non
     summary.seconds = time.perf_counter() - t0
     for key in summary.failed_tasks[:10]:
         print(f"{key} failed: {results[key]}")
+    if stage == "grasps":
+        from grasp_planner.run import count_kept
+
+        ids = [oid for t in tasks for oid in t.items]
+        kept, with2, eps = count_kept(Path(cfg.paths.manifests_dir) / "grasps", ids)
+        print(f"grasps: {kept} grasps kept for the {len(ids)} objects launched, {with2} objects with 2, "
+              f"{100 * eps / max(kept, 1):.0f}% with epsilon > 0")
     print(summary)
     return summary
 

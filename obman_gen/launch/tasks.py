@@ -141,11 +141,30 @@ def render_tasks(cfg: Config, shards: list[int] | None = None) -> tuple[list[Tas
     return tasks, complete
 
 
+_RENDERER: dict[str, Any] = {}  # this worker's SampleRenderer, reused across shards of one config and split
+
+
+def _worker_renderer(cfg: Config, split: str):
+    """Building a renderer (Blender scene, hand, objects, body) costs seconds: once per worker, not per shard."""
+    import json
+
+    from render.sample import SampleRenderer
+
+    key = json.dumps([cfg.to_dict(), split], sort_keys=True, default=str)
+    if _RENDERER.get("key") != key:
+        if _RENDERER.get("renderer") is not None:
+            _RENDERER["renderer"].close()
+        _RENDERER.update(key=key, renderer=SampleRenderer(cfg, split))
+    return _RENDERER["renderer"]
+
+
 def _run_render(cfg: Config, task: Task, report: Report) -> TaskResult:
+    from render.plan import load_or_create_plan, shards_of
     from render.shard import render_shard
 
     shard_id = task.items[0]
-    s = render_shard(cfg, shard_id, progress=False, in_process=True,
+    split = shards_of(load_or_create_plan(cfg))[shard_id].split
+    s = render_shard(cfg, shard_id, progress=False, renderer=_worker_renderer(cfg, split),
                      on_sample=lambda i, ok: report("unit", task.key, 1))
     failures = [{"item": i, "error": "see shards/shard_%04d.failed.json" % shard_id} for i in s.failed]
     return TaskResult(key=task.key, ok=not s.failed, done=s.rendered, resumed=s.resumed, failures=failures,
