@@ -49,30 +49,53 @@ def rate(ds: ObManDataset, workers: int, epochs: int, batch: int = 32) -> tuple[
             pass
     wall, cpu = time.perf_counter() - t0, sum(map(_cpu_seconds, pids)) - cpu0
     return epochs * len(ds) / wall, epochs * len(ds) / max(cpu, 1e-9)
-def main() -> None:
+
+
+def measure(samples: int = 64, epochs: int = 8, configs: list[str] | None = None, workers=(0, 2),
+            root: str | os.PathLike | None = None) -> dict:
+    """{config name: {workers: {"samples_s", "per_core", "per_cpu_s"}}} plus the fabrication and index times.
+
+    ``configs``: names from CONFIGS (default all). The dataset is fabricated in ``root`` (a
+    temporary folder when None)."""
     # One intra-op thread in the main process (workers get one anyway): with the default
     # (one per core) torch.stack in the collate spins on a busy 2-core machine, 20× slower.
+    threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    try:
+        with tempfile.TemporaryDirectory(prefix="bench_loader_") as tmp:
+            ds_root = Path(root or tmp) / "ds"
+            t0 = time.perf_counter()
+            fabricate_dataset(ds_root, "train", range(samples), size=256, original_ids=tuple(range(0, samples, 8)))
+            out: dict = {"samples": samples, "epochs": epochs, "batch": 32, "fabricate_s": time.perf_counter() - t0}
+            t0 = time.perf_counter()
+            ObManDataset(ds_root, "train")
+            out["index_ms"] = 1e3 * (time.perf_counter() - t0)
+            out["rates"] = {}
+            for name in configs or list(CONFIGS):
+                ds = ObManDataset(ds_root, "train", **CONFIGS[name])
+                for w in workers:
+                    r, per_cpu = rate(ds, w, epochs)
+                    out["rates"].setdefault(name, {})[w] = {"samples_s": r, "per_core": r / max(w, 1),
+                                                            "per_cpu_s": per_cpu}
+    finally:
+        torch.set_num_threads(threads)
+    return out
+
+
+def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=64)
     ap.add_argument("--epochs", type=int, default=8)
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory(prefix="bench_loader_") as tmp:
-        root = Path(tmp) / "ds"
-        t0 = time.perf_counter()
-        fabricate_dataset(root, "train", range(args.samples), size=256, original_ids=tuple(range(0, args.samples, 8)))
-        print(f"fabricated {args.samples} samples at 256² in {time.perf_counter() - t0:.1f} s "
-              f"(1 in 8 the original-ObMan way); {os.cpu_count()} CPU cores")
-        t0 = time.perf_counter()
-        ObManDataset(root, "train")
-        print(f"index build (listdir + parse all metas): {1e3 * (time.perf_counter() - t0):.1f} ms")
-        print(f"{'configuration':44s} {'workers':>7s} {'samples/s':>10s} {'/s per core (wall)':>19s} "
-              f"{'/CPU-s':>7s}")
-        for name, opts in CONFIGS.items():
-            ds = ObManDataset(root, "train", **opts)
-            for workers in (0, 2):
-                r, per_cpu = rate(ds, workers, args.epochs)
-                print(f"{name:44s} {workers:7d} {r:10.0f} {r / max(workers, 1):19.0f} {per_cpu:7.0f}")
+    r = measure(args.samples, args.epochs)
+    print(f"fabricated {args.samples} samples at 256² in {r['fabricate_s']:.1f} s "
+          f"(1 in 8 the original-ObMan way); {os.cpu_count()} CPU cores")
+    print(f"index build (listdir + parse all metas): {r['index_ms']:.1f} ms")
+    print(f"{'configuration':44s} {'workers':>7s} {'samples/s':>10s} {'/s per core (wall)':>19s} "
+          f"{'/CPU-s':>7s}")
+    for name, by_w in r["rates"].items():
+        for workers, x in by_w.items():
+            print(f"{name:44s} {workers:7d} {x['samples_s']:10.0f} {x['per_core']:19.0f} {x['per_cpu_s']:7.0f}")
 
 
 if __name__ == "__main__":
