@@ -25,6 +25,7 @@ import tempfile
 import time
 import weakref
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -107,8 +108,25 @@ def _captured_fds(enabled: bool):
 
 
 def _default_tmp_dir() -> str:
-    base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-    return tempfile.mkdtemp(prefix="obman_render_", dir=base)
+    """A fresh ``obman_render_<pid>_*`` directory on tmpfs when available. Directories left by
+    processes that died without cleaning up (SIGKILL, OOM) are removed first: they hold EXRs and
+    texture files in RAM."""
+    base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else tempfile.gettempdir()
+    for d in Path(base).glob("obman_render_*_*"):
+        pid = d.name.split("_")[2]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+    return tempfile.mkdtemp(prefix=f"obman_render_{os.getpid()}_", dir=base)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
 
 
 def _material_signature(m) -> tuple:

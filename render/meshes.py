@@ -93,6 +93,7 @@ class MeshCache:
             for m in materials:
                 me.materials.append(m)
             e.materials = names
+            e.face_material = None  # clearing the slots reset every face's material index to 0
         fm = np.zeros(len(faces), np.int32) if spec.face_material is None else \
             np.ascontiguousarray(spec.face_material, dtype=np.int32)
         if len(fm) != len(faces) or (len(fm) and (fm.min() < 0 or fm.max() >= len(materials))):

@@ -1,6 +1,9 @@
 """Real Blender/Cycles renders at tiny sizes (no mocks) of the engine in render/engine.py."""
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -265,6 +268,36 @@ def test_every_new_texture_shows_not_a_cached_one(engine):
             px = out[view].rgb[14:34, 14:34].reshape(-1, 3).astype(int).mean(0)
             want = np.array(c) > 0
             assert np.all(px[want] > 120) and np.all(px[~want] < 60), (k, view, c, px)
+
+
+def test_face_labels_survive_a_new_material_list(engine):
+    """Two parts with their own labels, then the same faces with other materials: both renders
+    show both labels (Blender resets face material indices when the slots are cleared)."""
+    v, f, _ = quad(-0.2, 0.2, -0.2, 0.2, -0.5)
+    fm = np.array([0, 1])
+    for names, labels in ((("a", "b"), (100, 22)), (("c", "d"), (24, 100))):
+        spec = MeshSpec("parts", "object", v, f, [mat(names[0], labels[0]), mat(names[1], labels[1])], face_material=fm)
+        out = engine.render(SceneDescription([spec], camera=CAM), views=("HO",))["HO"]
+        assert set(np.unique(out.labels)) >= set(labels), (names, np.unique(out.labels))
+
+
+def test_temporary_directories_of_dead_processes_are_removed(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    from render import engine as eng_mod
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead_pid = int(dead.stdout)
+    monkeypatch.setattr(eng_mod.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setattr(eng_mod.os.path, "isdir", lambda p: False if p == "/dev/shm" else os.path.isdir(p))
+    stale = tmp_path / f"obman_render_{dead_pid}_abc"
+    live = tmp_path / f"obman_render_{os.getpid()}_def"
+    for d in (stale, live):
+        (d / "textures").mkdir(parents=True)
+        (d / "textures" / "t.png").write_bytes(b"x")
+    new = eng_mod._default_tmp_dir()
+    assert not stale.exists() and live.exists() and Path(new).name.startswith(f"obman_render_{os.getpid()}_")
 
 
 def test_gpu_request_without_gpu_is_a_clear_error():
