@@ -28,8 +28,8 @@ class PathsConfig:
 
     mano_dir: str = ""  # folder with MANO_RIGHT.pkl / MANO_LEFT.pkl (real MANO release)
     shapenet_root: str = ""  # ShapeNetCore.v2 root (<synset>/<model_id>/models/model_normalized.obj)
-    smplh_dir: str = ""  # SMPL+H model files (later stages)
-    mocap: str = ""  # AMASS-style .npz with SMPL+H poses (later stages)
+    smplh_dir: str = ""  # SMPL+H model files (smplh/SMPLH_{FEMALE,MALE,NEUTRAL}.pkl|npz); empty = embedded body
+    mocap: str = ""  # AMASS-style .npz file or folder with SMPL+H poses; empty = sampled poses
     lsun_root: str = ""  # folder of LSUN LMDB databases, e.g. bedroom_train_lmdb/
     imagenet_root: str = ""  # ImageNet-style folder tree of JPEGs
     backgrounds_dir: str = ""  # any folder of background images
@@ -82,7 +82,8 @@ class RenderConfig:
     device: str = "CPU"  # CPU | CUDA | OPTIX | HIP | ONEAPI | METAL | AUTO (the best GPU found, else CPU)
     threads: int = 0  # Cycles threads (0 = all cores)
     jpeg_quality: int = 95
-    body: bool = True  # render the embedded body holding the hand (False: hand + object alone)
+    body: bool = True  # render the body holding the hand (False: hand + object alone)
+    smplh_gender: str = "auto"  # SMPL+H file: auto (each gender found, drawn per sample) | female | male | neutral
     texture_size: int = 256  # skin and object textures (texels per side); a hand spans ~100 px
     z_min: float = 0.5  # hand-root depth range (m)
     z_max: float = 0.8
@@ -123,6 +124,9 @@ class Config:
             raise ConfigError(f"objects.split_fractions must be 3 non-negative numbers summing to 1, got {fr}")
         if self.render.device.upper() not in RENDER_DEVICES:
             raise ConfigError(f"render.device must be one of {', '.join(RENDER_DEVICES)}, got {self.render.device!r}")
+        if self.render.smplh_gender not in ("auto", "female", "male", "neutral"):
+            raise ConfigError(f"render.smplh_gender must be auto, female, male or neutral, "
+                              f"got {self.render.smplh_gender!r}")
         if self.render.shard_size < 1:
             raise ConfigError("render.shard_size must be >= 1")
         if self.seed < 0:

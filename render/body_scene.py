@@ -1,6 +1,12 @@
 """The embedded body in a sampled scene: posed so its right wrist meets the grasping hand,
-with SMPL+H part labels, skin matched to the hand and procedural clothing."""
+with SMPL+H part labels, skin matched to the hand and procedural clothing.
+
+Both body placers (this :class:`BodyPlacer` and :class:`render.smplh_scene.SMPLHPlacer`, used
+when ``paths.smplh_dir`` is set) give the sampler a :class:`PlacedBody` from
+``place(rng, hand_pose_cam, hand_trans_cam, skin_rgb, hand_joints_cam=, root_target=)``."""
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -40,6 +46,16 @@ class BodyCoversCamera(Exception):
     """The fitted body reaches the camera plane: the attempt is rejected."""
 
 
+@dataclass
+class PlacedBody:
+    """A body posed for one sample, as the sampler consumes it (both placers return one)."""
+
+    spec: MeshSpec  # the body mesh, camera frame
+    info: dict  # meta extras (merged last into the sample's meta)
+    carry: np.ndarray | None = None  # (4,4) rigid move for the object and the MANO hand annotations
+    replaces_hand: bool = False  # the body mesh has its own hand: leave the MANO mesh out
+
+
 class BodyPlacer:
     """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
 
@@ -68,6 +84,12 @@ class BodyPlacer:
         index = {p: k for k, p in enumerate(pairs)}
         self.face_material = np.array([index[(int(l), str(g))] for l, g in
                                        zip(self.body.face_labels, self.body.face_garment)], dtype=np.int64)
+
+    def place(self, rng: np.random.Generator, hand_pose_cam: np.ndarray, hand_trans_cam: np.ndarray,
+              skin_rgb: np.ndarray, **_) -> PlacedBody:
+        """:meth:`mesh` as a :class:`PlacedBody`: the MANO hand renders and nothing is carried."""
+        spec, info = self.mesh(rng, hand_pose_cam, hand_trans_cam, skin_rgb)
+        return PlacedBody(spec=spec, info={"body_model": "embedded", **info})
 
     def mesh(self, rng: np.random.Generator, hand_pose_cam: np.ndarray, hand_trans_cam: np.ndarray,
              skin_rgb: np.ndarray) -> tuple[MeshSpec, dict]:

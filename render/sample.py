@@ -52,7 +52,8 @@ class SampleRenderer:
         self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
                                     self.camera, (r.z_min, r.z_max), cfg.paths.hand_textures_dir or None,
                                     r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None,
-                                    mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None)
+                                    mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None,
+                                    smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
 
@@ -109,8 +110,7 @@ class SampleRenderer:
             obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
             extras={
                 "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
-                "body_tex": a.get("body_tex"),
-                **{k: a[k] for k in ("body_pose", "body_root_rot", "body_root_trans", "face_rgb") if k in a},
+                "body_tex": None,
                 "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
                 "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
                 "pose": a["hand_pose_cam"].astype(np.float32),
@@ -118,6 +118,8 @@ class SampleRenderer:
                 "split": self.split, "sample_index": index, "attempt": attempt, "seed": seed,
                 "base_seed": self.cfg.seed, "rejected_attempts": rejected, "hand_pixels": vis.hand_pixels,
                 "obj_pixels": vis.obj_pixels_o, "background_errors": a["bg_errors"],
+                # the body's keys last: in SMPL+H mode `pose` / `trans` are SMPL+H's (as upstream)
+                **a["body_meta"],
             },
         )
         write_sample(self.out, self.split, index, files, meta)

@@ -5,6 +5,10 @@ plain :class:`~obman_gen.scene.SceneDescription` plus the geometry the annotatio
 Frames: the grasp lives in the object frame (metres). A sample maps it to the Blender
 camera frame by x_cam = R·(x_obj − root) + (0, 0, −z): R uniform in SO(3), root = the
 middle-finger MCP, z ~ U[z_min, z_max] (ObMan: [0.5, 0.8] m).
+
+Bodies: the embedded body (:mod:`render.body_scene`) joins the MANO hand at its wrist; an SMPL+H
+body (:mod:`render.smplh_scene`, ``paths.smplh_dir``) replaces the MANO mesh with its own hand and
+returns a rigid ``carry`` that the object and the MANO annotations then follow.
 """
 from __future__ import annotations
 
@@ -126,7 +130,7 @@ class SceneSampler:
                  camera: Camera | None = None, z_range: tuple[float, float] = (0.5, 0.8),
                  hand_textures_dir: str | None = None, texture_size: int = 256,
                  body: bool = False, cache_dir: str | None = None, mocap: str | None = None,
-                 body_textures_dir: str | None = None):
+                 body_textures_dir: str | None = None, smplh_dir: str | None = None, smplh_gender: str = "auto"):
         from render.texture_pool import ObjectTexturePool, SkinPool
 
         self.model, self.lib, self.grasps, self.backgrounds = model, lib, grasps, backgrounds
@@ -135,7 +139,12 @@ class SceneSampler:
         self.skin = SkinPool(split, model, hand_textures_dir, texture_size) if model.vt is not None else None
         self.obj_tex = ObjectTexturePool(texture_size)
         self.body = None
-        if body:
+        if body and smplh_dir:  # the user's SMPL+H holds the grasp with its own hand
+            from render.smplh_scene import SMPLHPlacer
+
+            self.body = SMPLHPlacer(model, smplh_dir, gender=smplh_gender, cache_dir=cache_dir, mocap=mocap,
+                                    split=split, textures_dir=body_textures_dir)
+        elif body:
             from render.body_scene import BodyPlacer
 
             self.body = BodyPlacer(model, texture_size=texture_size, cache_dir=cache_dir, mocap=mocap, split=split,
@@ -186,23 +195,36 @@ class SceneSampler:
                                      roughness=obj_mats[0].roughness, metallic=0.0, label=LABEL_OBJECT)]
             obj_face_mat = None
         bg, bg_path, bg_errors = self.backgrounds.sample(rng, self.split, self.camera.width, self.camera.height)
-        ft = mesh.metadata.get("ft")
-        meshes = [
-            MeshSpec("hand", "hand", hand_cam, self.model.faces, hand_mats,
-                     face_material=self._finger_face.astype(np.int64), uv=self.model.vt,
-                     face_uv=self.model.ft),
-            MeshSpec("object", "object", obj_cam, faces_obj, obj_mats, face_material=obj_face_mat,
-                     uv=mesh.metadata.get("vt"),
-                     face_uv=ft),
-        ]
-        body_info: dict = {}
+        placed = None
         if self.body is not None:
             from render.body_scene import mean_skin, srgb_to_linear
 
             skin = mean_skin(None, hand_mats[0].base_color) if face_rgb is None else srgb_to_linear(face_rgb)
-            body_spec, body_info = self.body.mesh(rng, pose_cam, trans_cam, skin)
-            body_info["face_rgb"] = None if face_rgb is None else np.asarray(face_rgb, np.float32)
-            meshes.append(body_spec)
+            placed = self.body.place(rng, pose_cam, trans_cam, skin, hand_joints_cam=to_cam(out.joints[0]),
+                                     root_target=kp_cam[ROOT_KEYPOINT])
+            placed.info["face_rgb"] = None if face_rgb is None else np.asarray(face_rgb, np.float32)
+            if placed.carry is not None:  # the object (and the MANO annotations) follow the body's hand
+                C = placed.carry
+                move = lambda x: x @ C[:3, :3].T + C[:3, 3]  # noqa: E731
+                hand_cam, kp_cam, obj_cam, T = move(hand_cam), move(kp_cam), move(obj_cam), C @ T
+                pose_cam = np.concatenate([Rotation.from_matrix(C[:3, :3] @ Rotation.from_rotvec(pose_cam[:3])
+                                                                .as_matrix()).as_rotvec(), pose_cam[3:]])
+                trans_cam = move(J0 + trans_cam) - J0  # LBS rotates about J0 (see above)
+                placed.info["full_body_2d"] = self.camera.project(placed.info["full_body_3d"]).astype(np.float32)
+            if placed.replaces_hand:  # SMPL+H's own hand shows; the MANO hand is annotation only
+                hand_tex_id = None
+        ft = mesh.metadata.get("ft")
+        meshes = [
+            MeshSpec("object", "object", obj_cam, faces_obj, obj_mats, face_material=obj_face_mat,
+                     uv=mesh.metadata.get("vt"),
+                     face_uv=ft),
+        ]
+        if placed is None or not placed.replaces_hand:
+            meshes.insert(0, MeshSpec("hand", "hand", hand_cam, self.model.faces, hand_mats,
+                                      face_material=self._finger_face.astype(np.int64), uv=self.model.vt,
+                                      face_uv=self.model.ft))
+        if placed is not None:
+            meshes.append(placed.spec)
         sh = random_sh(rng)
         scene = SceneDescription(meshes=meshes, camera=self.camera, lighting=LightingSpec(sh_coeffs=sh),
                                  background=bg, seed=seed % (2**31),
@@ -212,7 +234,8 @@ class SceneSampler:
             "object_id": ref.object_id, "grasp_index": ref.index, "class_id": rec["synset"],
             "obj_scale": float(rec["scale"]), "z": float(z), "hand_global_rot": Rotation.from_matrix(R).as_rotvec(),
             "bg_path": bg_path, "bg_errors": bg_errors, "sh_coeffs": sh, "mano_pose_object_frame": pose,
-            "hand_texture": hand_tex_id, "obj_texture": obj_tex_id, **body_info,
+            "hand_texture": hand_tex_id, "obj_texture": obj_tex_id,
+            "body_meta": {} if placed is None else placed.info,
             "mano_trans_object_frame": trans, "grasp": g, "hand_pose_cam": pose_cam, "hand_trans_cam": trans_cam,
         }
         return SampledScene(scene=scene, hand_verts=hand_cam, hand_keypoints=kp_cam, obj_transform=T, annotations=ann)

@@ -274,3 +274,63 @@ def test_fit_to_hand_with_mocap(body, tmp_path):
     fit = fit_to_hand(body, R_w, t_w, rng=np.random.default_rng(1), mocap=m)
     R, t = body.right_wrist_frame(fit["body_pose"], fit["global_orient"], fit["transl"])
     assert np.allclose(R, R_w, atol=1e-9) and np.allclose(t, t_w, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- the embedded body as SMPL+H
+
+@pytest.fixture(scope="module")
+def embedded_smplh(tmp_path_factory, hand_model):
+    from obman_gen.body.smplh_export import write_embedded_smplh
+    from render.body_scene import cached_body
+
+    d = tmp_path_factory.mktemp("embedded_smplh")
+    body = cached_body(hand_model)
+    write_embedded_smplh(d, body, hand_model, gender="male")
+    return load_smplh(d, "male"), body
+
+
+def test_embedded_export_holds_the_mano_hand_exactly(embedded_smplh, hand_model):
+    """smplx loads the export; posed with a transferred MANO pose on a fitted root, its right hand
+    *is* the MANO-format hand: the by-name transfer and the wrist frames agree."""
+    from obman_gen.body.smplh_export import smplh_parents
+
+    smplh, body = embedded_smplh
+    Vb = len(body.v_template)
+    assert smplh.n_verts == Vb + hand_model.n_verts
+    assert np.array_equal(smplh.parents[1:], smplh_parents()[1:])
+    assert all(SMPLH_JOINT_NAMES[p].split("_")[0] == n.split("_")[0]
+               for n, p in zip(SMPLH_JOINT_NAMES[22:], smplh_parents()[22:]))  # fingers hang off their own wrist
+    rng = np.random.default_rng(11)
+    pose = np.concatenate([rng.normal(size=3), rng.normal(scale=0.4, size=45)])
+    trans = np.array([0.05, -0.1, -0.6])
+    mano = hand_model.forward(pose=pose[None], trans=trans[None])
+    fit = fit_to_hand(smplh, Rotation.from_rotvec(pose[:3]).as_matrix(), hand_model.rest_joints[0] + trans, rng=rng)
+    out = smplh.pose(fit["body_pose"], transfer_mano_pose(pose[3:], hand_model.joint_names), fit["global_orient"],
+                     fit["transl"], mano_right_hand=False)
+    np.testing.assert_allclose(out.verts[0, Vb:], mano.verts[0], atol=2e-6)
+    mi = [hand_model.joint_names.index(n[len("right_"):]) for n in SMPLH_JOINT_NAMES[37:]]
+    np.testing.assert_allclose(out.joints[0, 37:], mano.joints[0, mi], atol=2e-6)
+    lab = smplh.face_part_labels()
+    assert set(np.unique(lab[len(body.faces):])) == {BODY_PART_LABELS["rightHand"], BODY_PART_LABELS["rightHandIndex1"]}
+    assert set(np.unique(lab)) == set(range(1, 25))
+
+
+def test_fit_smplh_to_wrist_draws_clear_poses(embedded_smplh):
+    from types import SimpleNamespace
+
+    from obman_gen.body.attach import arm_clear
+    from obman_gen.body.smplh import body_scale, fit_smplh_to_wrist
+
+    smplh, _ = embedded_smplh
+    assert 0.95 < body_scale(smplh) < 1.05  # the embedded skeleton is the design skeleton
+    rng = np.random.default_rng(2)
+    for k in range(4):
+        R_w, t_w = Rotation.random(random_state=k).as_matrix(), rng.normal(scale=0.1, size=3) + [0, 0, -0.6]
+        fit = fit_smplh_to_wrist(smplh, R_w, t_w, rng, up_hint=np.array([0.0, 1.0, 0.0]))
+        G = smplh.joint_transforms(fit["body_pose"], fit["global_orient"], fit["transl"])
+        np.testing.assert_allclose(G[SJ["right_wrist"], :3, :3], R_w, atol=1e-9)
+        np.testing.assert_allclose(G[SJ["right_wrist"], :3, 3], t_w, atol=1e-9)
+        assert arm_clear(SimpleNamespace(scale=body_scale(smplh)), G)
+    base = rng.normal(scale=0.2, size=(21, 3))  # a MoCap frame is used as it is
+    fit = fit_smplh_to_wrist(smplh, np.eye(3), np.zeros(3), rng, base_pose=base)
+    assert np.array_equal(fit["body_pose"], base)

@@ -30,13 +30,19 @@ Pieces:
   same by name (MANO joints 1..15 -> ``right_index1 .. right_thumb3``).
 - :func:`face_part_labels`: per-face segmentation ids (:data:`.skeleton.BODY_PART_LABELS`)
   from each face's dominant skinning joint.
+- :func:`fit_smplh_to_wrist`: the renderer's fit: :func:`fit_to_hand` over embedded-body pose draws
+  that pass the embedded body's forearm-collision test (:func:`.attach.arm_clear`, scaled by
+  :func:`body_scale`), or a MoCap frame as it is. :func:`available_genders` lists the files present.
+
+:mod:`.smplh_export` writes an SMPL+H-format file of the embedded body and hand (tests, previews).
+The scene side (materials, the object carry, camera rejection) is :mod:`render.smplh_scene`.
 """
 from __future__ import annotations
 
 import hashlib
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -70,6 +76,11 @@ SMPLH_N_VERTS = 6890
 
 class SMPLHFileError(ValueError):
     """SMPL+H model files are missing or unreadable."""
+
+
+#: How to fix an unreadable model file; appended to every :class:`SMPLHFileError` about a file's content.
+FIX_HINT = (f"re-download the \"Extended SMPL+H model\" from {SMPLH_URL} (or AMASS's smplh npz models) and point "
+            f"paths.smplh_dir at it, or leave paths.smplh_dir empty to use the embedded body")
 
 
 def _missing_message(path: Path, gender: str) -> str:
@@ -113,9 +124,9 @@ def read_smplh_pkl(path: str | os.PathLike) -> dict[str, Any]:
         with open(path, "rb") as fh:
             raw = _MANOUnpickler(fh, encoding="latin1").load()
     except Exception as exc:
-        raise SMPLHFileError(f"{path}: not a readable SMPL+H pickle ({type(exc).__name__}: {exc})") from exc
+        raise SMPLHFileError(f"{path}: not a readable SMPL+H pickle ({type(exc).__name__}: {exc}); {FIX_HINT}") from exc
     if not isinstance(raw, dict):
-        raise SMPLHFileError(f"{path}: expected a dict of model arrays, got {type(raw).__name__}")
+        raise SMPLHFileError(f"{path}: expected a dict of model arrays, got {type(raw).__name__}; {FIX_HINT}")
     return {str(k): _to_numpy(v, f"{path}[{k!r}]") for k, v in raw.items()}
 
 
@@ -126,7 +137,7 @@ def clean_smplh_npz(data: dict[str, Any], out_path: str | os.PathLike, source: s
     """Write a model dict as a plain-numpy npz smplx reads (dense regressor, hand PCA filled in)."""
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
-        raise SMPLHFileError(f"{source}: missing SMPL+H key(s) {missing}; is this an SMPL+H model file?")
+        raise SMPLHFileError(f"{source}: missing SMPL+H key(s) {missing}; is this an SMPL+H model file? {FIX_HINT}")
     out: dict[str, np.ndarray] = {}
     for k, v in data.items():
         if scipy.sparse.issparse(v):
@@ -137,7 +148,7 @@ def clean_smplh_npz(data: dict[str, Any], out_path: str | os.PathLike, source: s
             out[k] = np.asarray(v)
     n_joints = np.shape(out["weights"])[1]
     if n_joints != N_SMPLH_JOINTS:
-        raise SMPLHFileError(f"{source}: 'weights' has {n_joints} joints, SMPL+H has {N_SMPLH_JOINTS}")
+        raise SMPLHFileError(f"{source}: 'weights' has {n_joints} joints, SMPL+H has {N_SMPLH_JOINTS}; {FIX_HINT}")
     for side in ("l", "r"):
         out.setdefault(f"hands_components{side}", np.eye(45))
         out.setdefault(f"hands_mean{side}", np.zeros(45))
@@ -165,10 +176,14 @@ def _cached_npz(pkl: Path, gender: str, cache_dir: str | os.PathLike | None) -> 
 
 
 def _smplx_create(path: Path, gender: str, ext: str, num_pca_comps: int):
+    import contextlib
+    import io
+
     import smplx
 
-    return smplx.create(str(path), model_type="smplh", gender=gender, use_pca=False, flat_hand_mean=True,
-                        num_pca_comps=num_pca_comps, ext=ext, batch_size=1)
+    with contextlib.redirect_stdout(io.StringIO()):  # smplx prints a shape-space warning for every SMPL+H file
+        return smplx.create(str(path), model_type="smplh", gender=gender, use_pca=False, flat_hand_mean=True,
+                            num_pca_comps=num_pca_comps, ext=ext, batch_size=1)
 
 
 def _fix_vertex_joint_selector(model) -> None:
@@ -206,7 +221,7 @@ def load_smplh(model_dir: str | os.PathLike, gender: str = "neutral", num_pca_co
     except Exception as first:
         if ext != "pkl":
             raise SMPLHFileError(f"{path}: smplx could not load this SMPL+H model "
-                                 f"({type(first).__name__}: {first})") from first
+                                 f"({type(first).__name__}: {first}); {FIX_HINT}") from first
         try:  # chumpy objects (or missing hand PCA keys): go through a clean npz copy
             source = _cached_npz(path, gender, cache_dir)
             model = _smplx_create(source, gender, "npz", ncomp)
@@ -214,7 +229,8 @@ def load_smplh(model_dir: str | os.PathLike, gender: str = "neutral", num_pca_co
             raise
         except Exception as exc:
             raise SMPLHFileError(f"{path}: smplx could not load this SMPL+H model ({type(first).__name__}: "
-                                 f"{first}); the chumpy-free fallback failed too ({type(exc).__name__}: {exc})") from exc
+                                 f"{first}); the chumpy-free fallback failed too ({type(exc).__name__}: {exc}); "
+                                 f"{FIX_HINT}") from exc
     _fix_vertex_joint_selector(model)
     return SMPLHBody(model=model, path=path, loaded_from=Path(source), gender=gender)
 
@@ -293,6 +309,7 @@ class SMPLHBody:
     path: Path
     loaded_from: Path
     gender: str
+    _rest: np.ndarray | None = field(default=None, repr=False, compare=False)  # mean-shape rest joints
 
     @property
     def faces(self) -> np.ndarray:
@@ -316,13 +333,20 @@ class SMPLHBody:
 
     def rest_joints(self, betas: np.ndarray | None = None) -> np.ndarray:
         """(52,3) rest joints for shape ``betas`` (None: mean shape)."""
+        if betas is not None and not np.any(betas):
+            betas = None
+        if betas is None and self._rest is not None:
+            return self._rest.copy()  # per-draw FK in the fitting loop: skip the (52,V) regression
         v = self.model.v_template.detach().double().cpu().numpy()
         if betas is not None:
             b = np.zeros(self.num_betas)
             bb = np.asarray(betas, float).ravel()[: self.num_betas]
             b[: len(bb)] = bb
             v = v + np.einsum("vcs,s->vc", self.model.shapedirs.detach().double().cpu().numpy(), b)
-        return self.model.J_regressor.detach().double().cpu().numpy() @ v
+        J = self.model.J_regressor.detach().double().cpu().numpy() @ v
+        if betas is None:
+            self._rest = J.copy()
+        return J
 
     def joint_transforms(self, body_pose, global_orient=None, transl=None, betas=None,
                          right_hand_pose=None, left_hand_pose=None) -> np.ndarray:
@@ -437,6 +461,80 @@ def fit_to_hand(body: SMPLHBody, wrist_R: np.ndarray, wrist_t: np.ndarray, body_
     Rg = np.asarray(wrist_R, float) @ R0.T
     transl = np.asarray(wrist_t, float).ravel() - P - Rg @ (t0 - P)
     return {"body_pose": body_pose, "global_orient": Rotation.from_matrix(Rg).as_rotvec(), "transl": transl}
+
+
+def body_scale(body: SMPLHBody) -> float:
+    """Size of the SMPL+H skeleton relative to the embedded body's design skeleton (median bone-length
+    ratio over SMPL's 21 body bones), so the embedded pose checks (:func:`.attach.arm_clear`) apply."""
+    from .skeleton import rest_joints as design_joints
+
+    J, D = body.rest_joints()[:22], design_joints(1.0)[:22]
+    par = body.parents[1:22]
+    ratio = np.linalg.norm(J[1:] - J[par], axis=1) / np.maximum(np.linalg.norm(D[1:] - D[par], axis=1), 1e-9)
+    return float(np.median(ratio))
+
+
+def fit_smplh_to_wrist(body: SMPLHBody, wrist_R: np.ndarray, wrist_t: np.ndarray, rng: np.random.Generator,
+                       base_pose: np.ndarray | None = None, up_hint: np.ndarray | None = None,
+                       n_candidates: int = 4, max_draws: int = 200,
+                       scale: float | None = None) -> dict[str, np.ndarray]:
+    """:func:`fit_to_hand` with the embedded body's pose sampling (:func:`.attach.fit_body_to_wrist`'s rule).
+
+    ``base_pose`` (21,3) (a MoCap frame) is used as it is. Otherwise embedded-body poses are drawn
+    (:func:`.poses.sample_body_pose`, mapped by joint name), and draws whose forearms pass through the
+    trunk, head, thighs or other arm (:func:`.attach.arm_clear` on SMPL+H's own joints, whose first 22
+    are SMPL's as the embedded skeleton's) are skipped; among ``n_candidates`` valid draws the one whose
+    pelvis up axis is closest to ``up_hint`` wins (None: the first valid one). After ``max_draws``
+    the best invalid draw is returned.
+
+    Returns dict(body_pose (21,3), global_orient (3,), transl (3,)).
+    """
+    from types import SimpleNamespace
+
+    from .attach import arm_clear
+    from .poses import sample_body_pose
+
+    wrist_R = np.asarray(wrist_R, dtype=np.float64)
+    wrist_t = np.asarray(wrist_t, dtype=np.float64).ravel()
+    up = None if up_hint is None else np.asarray(up_hint, float) / np.linalg.norm(up_hint)
+    checker = SimpleNamespace(scale=body_scale(body) if scale is None else float(scale))
+    P = body.rest_joints()[0]
+    best, best_score, fallback, n_valid = None, -np.inf, None, 0
+    for _ in range(1 if base_pose is not None else max_draws):
+        bp = (np.asarray(base_pose, float) if base_pose is not None
+              else body_pose_from_embedded(sample_body_pose(rng))).reshape(N_BODY_JOINTS, 3)
+        G0 = body.joint_transforms(bp)
+        Rg = wrist_R @ G0[RIGHT_WRIST, :3, :3].T
+        cand = {"body_pose": bp, "global_orient": Rotation.from_matrix(Rg).as_rotvec(),
+                "transl": wrist_t - P - Rg @ (G0[RIGHT_WRIST, :3, 3] - P)}
+        score = 0.0 if up is None else float(up @ Rg[:, 1])  # the pelvis's up (+y) axis in the world
+        if fallback is None or score > fallback[0]:
+            fallback = (score, cand)
+        if base_pose is None and not arm_clear(checker, G0):
+            continue
+        n_valid += 1
+        if score > best_score:
+            best, best_score = cand, score
+        if up is None or n_valid >= n_candidates:
+            break
+    return best if best is not None else fallback[1]
+
+
+def available_genders(model_dir: str | os.PathLike) -> list[str]:
+    """The genders whose SMPL+H file :func:`find_smplh_file` finds under ``model_dir`` (a file: its
+    gender from the name, 'male' / 'female', else 'neutral')."""
+    p = Path(model_dir)
+    if p.is_file():
+        name = p.name.lower()
+        return ["female" if "female" in name else "male" if "male" in name else "neutral"]
+    out = []
+    for g in ("female", "male", "neutral"):
+        try:
+            find_smplh_file(p, g)
+        except SMPLHFileError:
+            continue
+        out.append(g)
+    return out
 
 
 def procrustes(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
