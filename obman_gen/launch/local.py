@@ -1,9 +1,12 @@
 """Local engine: a ``concurrent.futures`` process pool on this machine.
 
 Workers are spawned (never forked: bpy and BLAS do not survive a fork) and recycled after
-``recycle`` tasks (Blender leaks across scenes). A task that raises is resubmitted; a worker
-that dies (SIGKILL, OOM, segfault) breaks the pool, which is rebuilt and every unfinished
-task resubmitted -- only the tasks that had started count the failed attempt.
+``recycle`` tasks (Blender leaks across scenes): the pool takes ``jobs * recycle`` tasks, is shut
+down and replaced. (``max_tasks_per_child`` would be the obvious tool, but Python 3.11's executor
+can stop replacing exited workers and hang: measured here, a 26-shard launch stalled after 8.)
+A task that raises is resubmitted; a worker that dies (SIGKILL, OOM, segfault) breaks the pool,
+which is rebuilt and every unfinished task resubmitted -- only the tasks that had started count
+the failed attempt.
 """
 from __future__ import annotations
 
@@ -65,10 +68,11 @@ class LocalEngine:
 
         while pending:
             running: set[str] = set()
-            with ProcessPoolExecutor(max_workers=min(self.jobs, len(pending)), mp_context=ctx,
-                                     initializer=_init_worker, initargs=(events,),
-                                     max_tasks_per_child=self.recycle or None) as pool:
-                futs = {pool.submit(_pool_task, cfg_dict, t, threads): k for k, t in pending.items()}
+            # One pool per round of jobs * recycle tasks: every worker process does about `recycle`.
+            keys = list(pending)[: self.jobs * self.recycle] if self.recycle else list(pending)
+            with ProcessPoolExecutor(max_workers=min(self.jobs, len(keys)), mp_context=ctx,
+                                     initializer=_init_worker, initargs=(events,)) as pool:
+                futs = {pool.submit(_pool_task, cfg_dict, pending[k], threads): k for k in keys}
                 broken = False
                 while futs and not broken:
                     done, _ = wait(list(futs), timeout=0.5, return_when=FIRST_COMPLETED)
