@@ -1,6 +1,12 @@
 """The embedded body in a sampled scene: posed so its right wrist meets the grasping hand,
 with SMPL+H part labels, skin matched to the hand and procedural clothing.
 
+Colours come from one per-sample atlas in the body's UVs (:class:`obman_gen.textures.body_atlas.BodyAtlas`):
+skin where no garment covers, the fabrics where they do, with garment edges painted per texel
+from smooth per-vertex coverage fields (no saw-tooth along the triangles). Materials stay one per
+(part label, garment) pair: labels per face, exact; the garment picks the BSDF (skin: roughness
+0.55 and subsurface; cloth: one roughness per sample) and every textured material samples the same atlas.
+
 Both body placers (this :class:`BodyPlacer` and :class:`render.smplh_scene.SMPLHPlacer`, used
 when ``paths.smplh_dir`` is set) give the sampler a :class:`PlacedBody` from
 ``place(rng, hand_pose_cam, hand_trans_cam, skin_rgb, hand_joints_cam=, root_target=)``."""
@@ -60,7 +66,8 @@ class BodyPlacer:
     """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
 
     def __init__(self, hand_model, seed: int = 0, texture_size: int = 256, cache_dir: str | None = None,
-                 mocap: str | None = None, split: str = "train", textures_dir: str | None = None):
+                 mocap: str | None = None, split: str = "train", textures_dir: str | None = None,
+                 atlas_size: int | None = None):
         self.hand = hand_model
         self.textures = None
         if textures_dir:  # user clothing/body textures, split like the hand textures
@@ -84,6 +91,17 @@ class BodyPlacer:
         index = {p: k for k, p in enumerate(pairs)}
         self.face_material = np.array([index[(int(l), str(g))] for l, g in
                                        zip(self.body.face_labels, self.body.face_garment)], dtype=np.int64)
+        # The colour atlas (its 16 charts share it, so twice the fabric's side keeps the fabric's detail).
+        from obman_gen.body.regions import GARMENTS
+        from obman_gen.textures.body_atlas import BodyAtlas
+
+        self.garments = GARMENTS
+        self.atlas = BodyAtlas(self.body.vt, self.body.ft, self.body.faces,
+                               self.body.extras["garment_fields"], size=atlas_size or 2 * texture_size)
+        # Skin materials whose faces no garment reaches skip the atlas (a plain colour, the same skin).
+        covered = self.atlas.face_coverage.max(axis=1) > 0
+        self.pair_textured = [g != "skin" or bool(covered[self.face_material == k].any())
+                              for k, (_, g) in enumerate(pairs)]
 
     def place(self, rng: np.random.Generator, hand_pose_cam: np.ndarray, hand_trans_cam: np.ndarray,
               skin_rgb: np.ndarray, **_) -> PlacedBody:
@@ -119,15 +137,20 @@ class BodyPlacer:
                 key = f"{g}/{int(rng.integers(64))}"
                 tex, tex_ids[g] = body_texture(derive_rng(0, "clothing", key), self.texture_size), f"procedural:{key}"
             garments[g] = (tex, rng.uniform(0.3, 0.8))
+        # One cloth roughness for every garment: a face's BSDF follows its (per-face) garment while the
+        # colour follows the smooth atlas, so differing roughnesses would show the old saw-tooth in the sheen.
+        cloth_rough = float(np.mean([garments[g][1] for g in self.garments]))
         skin = tuple(np.clip(np.asarray(skin_rgb, float), 0, 1))
+        atlas = self.atlas.paint(skin, [garments[g][0] for g in self.garments])
         mats = []
-        for label, garment in self.pairs:
+        for (label, garment), textured in zip(self.pairs, self.pair_textured):
+            tex = atlas if textured else None
             if garment == "skin":
-                mats.append(MaterialSpec(f"body_{label}_skin", base_color=skin, roughness=0.55, subsurface=0.15,
-                                         label=label))
+                mats.append(MaterialSpec(f"body_{label}_skin", base_color=skin, texture=tex, roughness=0.55,
+                                         subsurface=0.15, label=label))
             else:
-                tex, rough = garments[garment]
-                mats.append(MaterialSpec(f"body_{label}_{garment}", texture=tex, roughness=float(rough), label=label))
+                mats.append(MaterialSpec(f"body_{label}_{garment}", texture=tex, roughness=cloth_rough,
+                                         label=label))
         spec = MeshSpec("body", "body", verts, self.body.faces, mats, face_material=self.face_material,
                         uv=self.body.vt, face_uv=self.body.ft)
         return spec, {"body_pose": pose.astype(np.float32), "body_root_rot": root_rot.astype(np.float32),

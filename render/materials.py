@@ -58,19 +58,19 @@ def _remove_image(img) -> None:
         os.remove(path)
 
 
-def _remove_images(e) -> None:
-    if e.image is not None:
-        _remove_image(e.image)
-    e.image = None
+def texture_digest(tex: np.ndarray) -> str:
+    import hashlib
+
+    tex = np.ascontiguousarray(tex)
+    return hashlib.blake2b(tex.tobytes() + repr((tex.shape, tex.dtype.str)).encode(), digest_size=16).hexdigest()
 
 
 class _Entry:
-    __slots__ = ("material", "bsdf", "tex_node", "image", "texture")
+    __slots__ = ("material", "bsdf", "tex_node", "digest")
 
     def __init__(self, material, bsdf, tex_node):
         self.material, self.bsdf, self.tex_node = material, bsdf, tex_node
-        self.image = None  # the image the texture node shows (a file under the cache's tmp_dir)
-        self.texture: np.ndarray | None = None  # a copy of the texture last written
+        self.digest: str | None = None  # content digest of the texture the node shows
 
 
 class MaterialCache:
@@ -90,6 +90,10 @@ class MaterialCache:
         self.entries: dict[str, _Entry] = {}
         self.free: list[_Entry] = []
         self._n_images = 0
+        # Texture images by content digest, shared by every material showing that texture
+        # (a body atlas on two dozen part materials is one file): {digest: [image, users]}.
+        self.images: dict[str, list] = {}
+        self._digests: dict[int, tuple[np.ndarray, str]] = {}  # id(texture) -> digest, for one scene
 
     def _create(self, key: str) -> _Entry:
         import bpy
@@ -117,8 +121,6 @@ class MaterialCache:
         return entry
 
     def _set_texture(self, e: _Entry, tex: np.ndarray | None) -> None:
-        import bpy
-
         nt = e.material.node_tree
         link = [l for l in nt.links if l.to_socket == e.bsdf.inputs["Base Color"]]
         if tex is None:
@@ -127,24 +129,44 @@ class MaterialCache:
             return
         if not link:
             nt.links.new(e.tex_node.outputs["Color"], e.bsdf.inputs["Base Color"])
-        if e.texture is not None and e.texture.shape == tex.shape and np.array_equal(e.texture, tex):
+        memo = self._digests.get(id(tex))
+        digest = memo[1] if memo is not None and memo[0] is tex else texture_digest(tex)
+        self._digests[id(tex)] = (tex, digest)
+        if digest == e.digest:
             return
+        e.tex_node.image = self._acquire(tex, digest)
+        self._release(e.digest)  # the previous render is done with it
+        e.digest = digest
+
+    def _acquire(self, tex: np.ndarray, digest: str):
+        """The image showing ``tex`` (written and loaded once, however many materials use it)."""
+        import bpy
         import cv2
 
+        if digest in self.images:
+            self.images[digest][1] += 1
+            return self.images[digest][0]
         self._n_images += 1
-        path = os.path.join(self.tmp_dir, f"{e.material.name}_tex{self._n_images}.png")
+        path = os.path.join(self.tmp_dir, f"{self.prefix}tex{self._n_images}.png")
         os.makedirs(self.tmp_dir, exist_ok=True)
         if not cv2.imwrite(path, texture_uint8(tex)[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 0]):
             raise OSError(f"could not write the texture file {path}")
         img = bpy.data.images.load(path, check_existing=False)
         img.colorspace_settings.name = "sRGB"
-        img.use_fake_user = True  # kept off orphans_purge until replaced
-        old = e.image
-        e.tex_node.image = img
-        e.image = img
-        if old is not None:  # the previous render is done with it
-            _remove_image(old)
-        e.texture = np.array(tex, copy=True)
+        img.use_fake_user = True  # kept off orphans_purge until its last user lets go
+        self.images[digest] = [img, 1]
+        return img
+
+    def _release(self, digest: str | None) -> None:
+        if digest is None or digest not in self.images:
+            return
+        self.images[digest][1] -= 1
+        if self.images[digest][1] <= 0:
+            _remove_image(self.images.pop(digest)[0])
+
+    def _drop_texture(self, e: _Entry) -> None:
+        self._release(e.digest)
+        e.digest = None
 
     def get(self, spec, key: str | None = None):
         """The bpy material realising ``spec`` (created once per key, parameters refreshed)."""
@@ -174,12 +196,13 @@ class MaterialCache:
         import bpy
 
         keys = set(keys)
+        self._digests = {}  # a new scene: its textures are new arrays
         for k in [k for k in self.entries if k not in keys]:
             e = self.entries.pop(k)
             if len(self.free) < self.POOL_MAX:
                 self.free.append(e)
                 continue
-            _remove_images(e)
+            self._drop_texture(e)
             bpy.data.materials.remove(e.material)
 
     def clear(self) -> None:
@@ -188,6 +211,6 @@ class MaterialCache:
 
         self.release_except(())
         for e in self.free:
-            _remove_images(e)
+            self._drop_texture(e)
             bpy.data.materials.remove(e.material)
         self.free = []

@@ -270,3 +270,66 @@ def test_shape_and_outfit_sampling():
     p, o = BodyShapeParams.sample(rng, 1.0), Outfit.sample(rng)
     assert 0.9 <= p.girth <= 1.15 and 0.94 <= p.shoulders <= 1.06
     assert o.sleeve > 0 and o.trousers > 0
+
+
+# -- garment edges in the colour atlas --------------------------------------------------------------
+def _sleeve_edge_rows(body, raster, alpha_img, chart, size):
+    """Per texel column of an upper-arm chart: the (sub-texel) row where shirt coverage crosses 0.5,
+    scanning from the elbow end (skin) towards the shoulder (sleeve)."""
+    u0, v0, u1, v1 = body.uv_layout[chart]
+    c0, c1, r0, r1 = int(np.ceil(u0 * size)), int(u1 * size), int(np.ceil((1 - v1) * size)), int((1 - v0) * size)
+    m, al = raster.mask[r0:r1, c0:c1], alpha_img[r0:r1, c0:c1]
+    rows = []
+    for j in range(m.shape[1]):
+        if m[:, j].sum() < 0.8 * m.shape[0]:  # the seam's partial columns
+            continue
+        k = np.flatnonzero(m[:, j] & (al[:, j] > 0.5))
+        assert len(k), "no sleeve in a full column"
+        i = k[0]
+        prev = al[i - 1, j] if i > 0 and m[i - 1, j] else 0.0
+        rows.append(i - (al[i, j] - 0.5) / max(al[i, j] - prev, 1e-6))
+    return np.array(rows)
+
+
+def test_garment_edges_cross_faces(body):
+    """The atlas paints garments from smooth per-vertex fields: a sleeve ends on a clean line
+    through the triangles, not along their edges (per-face garments give a saw-tooth)."""
+    from obman_gen.body.regions import GARMENTS, vertex_garments
+    from obman_gen.textures.body_atlas import BodyAtlas
+
+    fields = body.extras["garment_fields"]
+    assert fields.shape == (len(body.v_template), len(GARMENTS))
+    # the per-face garments (materials' BSDF) are the majority of the corners' topmost garments
+    g = vertex_garments(fields)[body.faces]
+    names = np.array(["skin", *GARMENTS])
+    top = np.array([np.bincount(row, minlength=4).argmax() for row in g])
+    np.testing.assert_array_equal(names[top], body.face_garment)
+
+    size = 512
+    atlas = BodyAtlas(body.vt, body.ft, body.faces, fields, size=size)
+    r = atlas.raster
+    shirt = atlas.alpha[0][r.rows, r.cols]
+    lo, hi = np.full(len(body.faces), 2.0), np.full(len(body.faces), -1.0)
+    np.minimum.at(lo, r.face, shirt)
+    np.maximum.at(hi, r.face, shirt)
+    assert ((lo < 0.01) & (hi > 0.99)).sum() >= 30  # faces partly shirt, partly skin
+
+    per_face = np.zeros(r.shape, np.float32)
+    per_face[r.rows, r.cols] = body.face_garment[r.face] == "shirt"
+    for chart in ("left_upper_arm", "right_upper_arm"):
+        smooth = _sleeve_edge_rows(body, r, atlas.alpha[0], chart, size)
+        jagged = _sleeve_edge_rows(body, r, per_face, chart, size)
+        assert len(smooth) > 50
+        assert np.abs(np.diff(smooth)).max() < 1.0, chart  # a straight ring around the arm
+        assert np.ptp(smooth) < 2.0, chart
+        assert np.abs(np.diff(jagged)).max() > 3.0, chart  # what the test tells apart
+
+    # painting: skin (linear in, sRGB out) where nothing covers, the fabric where the shirt does
+    fab = np.zeros((64, 64, 3), np.uint8)
+    fab[..., 2] = 255
+    img = atlas.paint((0.5, 0.25, 0.1), [fab, None, None])
+    assert img.shape == (size, size, 3) and img.dtype == np.uint8
+    px = img[r.rows, r.cols].astype(int)
+    skin_srgb = np.round(255 * np.array([0.7354, 0.5371, 0.3497])).astype(int)
+    np.testing.assert_allclose(px[shirt == 0], np.broadcast_to(skin_srgb, px[shirt == 0].shape), atol=2)
+    np.testing.assert_array_equal(px[shirt == 1], np.broadcast_to([0, 0, 255], px[shirt == 1].shape))

@@ -340,3 +340,29 @@ def test_materials_reused_and_recycled(engine):
     assert render(mat("p", 60), mat("q", 61)) == ({60}, {61})
     # one scene, two different specs sharing a name: each keeps its own label
     assert render(mat("same", 50), mat("same", 51)) == ({50}, {51})
+
+
+def test_one_image_per_distinct_texture(engine):
+    """Materials showing the same texture share one image file; replaced textures are deleted."""
+    import bpy
+
+    from render.materials import texture_digest
+
+    v, f, uv = quad(-0.2, 0.2, -0.2, 0.2, -0.5)
+    fm = np.array([0, 1])
+    tex = np.full((8, 8, 3), 200, np.uint8)
+    other = np.full((8, 8, 3), 20, np.uint8)
+    prefix = engine.materials.prefix
+    for a, b in ((tex, tex), (tex, other), (other, other)):
+        spec = MeshSpec("shared", "object", v, f, [MaterialSpec("s1", texture=a, label=100),
+                                                   MaterialSpec("s2", texture=b, label=22)],
+                        face_material=fm, uv=uv, face_uv=f)
+        engine.render(SceneDescription([spec], camera=CAM), views=("HO",))
+        pool = engine.materials.images
+        shown = {texture_digest(a), texture_digest(b)}
+        assert shown <= set(pool)
+        assert sum(pool[d][1] for d in shown) == 2  # two materials, one user each
+        files = list(Path(engine.materials.tmp_dir).glob("*.png"))
+        imgs = [i for i in bpy.data.images if i.name.startswith(f"{prefix}tex")]
+        assert len(files) == len(pool) == len(imgs), (files, pool, imgs)
+    assert texture_digest(tex) not in pool  # replaced everywhere: its image and file are gone

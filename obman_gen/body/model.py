@@ -18,7 +18,7 @@ import numpy as np
 from ..seeding import derive_rng
 from . import rig
 from .mesh import extract_mesh
-from .regions import Outfit, face_garments, face_labels, face_mask, face_regions, vertex_labels
+from .regions import GARMENTS, Outfit, face_garments, face_labels, face_mask, face_regions, garment_fields, vertex_labels
 from .shape import BodyShapeParams, BodySDF
 from .skeleton import BODY_PART_LABELS, DESIGN_HAND_LENGTH, GROUND_Y, HEAD_TOP_Y, J, JOINT_NAMES, PARENTS
 from .skinning import CHAIN_NAMES, skinning_weights
@@ -171,7 +171,8 @@ def build_embedded_body(seed: int = 0, hand=None, spacing: float = 0.006, detail
     weights, chain, arc = skinning_weights(v, f, joints, v_joint, scale)
     labels = face_labels(weights, f, v_label, v_joint)
     mask = face_mask(v, f, labels, scale)
-    garment = face_garments(v, f, chain, arc, joints, outfit, CHAIN_NAMES, scale)
+    fields = garment_fields(v, chain, arc, joints, outfit, CHAIN_NAMES, scale)
+    garment = face_garments(v, f, chain, arc, joints, outfit, CHAIN_NAMES, scale, fields=fields)
     region = face_regions(garment)
     vt, ft, layout = uv_charts(v, f, labels, mask, joints)
     return BodyModel(
@@ -184,6 +185,8 @@ def build_embedded_body(seed: int = 0, hand=None, spacing: float = 0.006, detail
             "part_labels": dict(BODY_PART_LABELS),
             "vertex_labels": vertex_labels(weights, v_label, v_joint),
             "vertex_chain": chain, "vertex_arc": arc, "chains": CHAIN_NAMES,
+            # (V,3) signed per-vertex coverage (m) of each garment of "garments" (regions.garment_fields)
+            "garment_fields": fields, "garments": GARMENTS,
             "wrist_profile": {"x_seam": wrist.x_seam, "centre": wrist.centre, "radii": wrist.radii},
             "shape_params": vars(params).copy(), "outfit": vars(outfit).copy(),
             "ground_y": GROUND_Y * scale, "head_top_y": HEAD_TOP_Y * scale,
