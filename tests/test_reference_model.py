@@ -378,6 +378,9 @@ def test_experiment_runs_two_stages_with_control_and_resumes(tmp_path, hand_mode
                           "stage 1 + more epochs, contact loss", "stage 1 + more epochs, no contact loss"]
     assert rows["stage 1 (no contact loss)"]["epochs"] == 1 and rows["stage 1 + more epochs, contact loss"]["epochs"] == 2
     assert all(math.isfinite(r["hand_error_mm"]) for r in rows.values())
+    for name, r in rows.items():  # every column is read from the evaluations (simulation is off here)
+        for k in ("object_chamfer_mm", "object_chamfer_mm2", "penetration_mm", "intersection_cm3"):
+            assert r[k] is not None and math.isfinite(r[k]), (name, k)
     for name in ("stage1", "contact", "control"):
         assert (tmp_path / "run" / name / "eval_test" / "metrics.json").is_file()
     c = doc["checks"]["hand_error_below_baseline"]

@@ -25,7 +25,9 @@ from typing import Any
 
 from obman_gen.atomic import write_json, write_text
 
-ROWS = ("hand_error_mm", "chamfer_mm", "penetration_mm", "intersection_cm3", "sim_displacement_mm")
+# Metric keys of .evaluate (see .metrics.METRICS), in the table's column order.
+ROWS = ("hand_error_mm", "object_chamfer_mm", "object_chamfer_mm2", "penetration_mm", "intersection_cm3",
+        "displacement_mm")
 
 
 def _copy_checkpoint(src_run: Path, dst_run: Path) -> None:
@@ -112,7 +114,9 @@ def _results(evals: dict, dataset_root, split: str, stages: dict, times: dict, s
             "relative_change": ct["hand_error_mm"] / ref["hand_error_mm"] - 1,
             "target": "<= +0.05", "pass": ct["hand_error_mm"] <= 1.05 * ref["hand_error_mm"]},
     }
+    n_phys = {k: v["methods"]["model"].get("penetration_mm", {}).get("n", 0) for k, v in evals.items()}
     return {"dataset_root": str(dataset_root), "split": split, "n_samples": evals["stage1"]["n_samples"],
+            "n_physics": n_phys,
             "rows": rows, "checks": checks, "train_seconds_this_call": times, "seconds": seconds,
             "evals": {k: str(Path(v.get("out_dir", "")) or "") for k, v in evals.items()}}
 
@@ -122,11 +126,16 @@ def results_markdown(doc: dict[str, Any]) -> str:
         return "–" if x is None else f"{x:.2f}"
 
     lines = [f"# Reference-model experiment on `{doc['dataset_root']}` ({doc['split']}, {doc['n_samples']} samples)", "",
-             "| method | epochs | hand error (mm) | object Chamfer (mm) | penetration (mm) | intersection (cm³) | sim. displacement (mm) |",
-             "|---|---|---|---|---|---|---|"]
+             "| method | epochs | hand error (mm) | object Chamfer (mm) | object Chamfer (mm², paper) | penetration (mm) "
+             "| intersection (cm³) | sim. displacement (mm) |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, r in doc["rows"].items():
         lines.append(f"| {name} | {r.get('epochs', '–')} | " + " | ".join(f(r[k]) for k in ROWS) + " |")
     c = doc["checks"]
+    phys = {k: v for k, v in doc.get("n_physics", {}).items()}
+    if phys:
+        lines += ["", f"Physics metrics (penetration, intersection, simulation) over the first {min(phys.values())} "
+                      f"samples of each evaluation; hand error and Chamfer over all {doc['n_samples']}."]
     lines += ["", "Checks:", "",
               f"- hand error {100 * c['hand_error_below_baseline']['stage1_vs_baseline']:.1f}% below the baseline "
               f"(target ≥ 30%): {'pass' if c['hand_error_below_baseline']['pass'] else 'FAIL'}",
