@@ -234,7 +234,7 @@ def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
         s = launch(cfg, args.stage, args.engine, address=args.address, jobs=args.jobs, retries=args.retries,
                    recycle=args.recycle, batch=args.batch, cpus_per_task=args.cpus_per_task, split=args.split,
                    category=args.category, limit=args.limit, shards=shards)
-    except (LaunchError, RuntimeError) as exc:
+    except (LaunchError, RuntimeError, OSError, ValueError) as exc:  # missing inputs, bad settings
         print(f"obman-gen launch: {exc}", file=sys.stderr)
         return 2
     return 0 if s.ok else 1

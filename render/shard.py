@@ -17,10 +17,10 @@ import traceback
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 from obman_gen.atomic import write_json
-from obman_gen.config import Config, load_config
+from obman_gen.config import Config
 from obman_gen.dataset.layout import sample_paths
 from render.plan import Shard, load_or_create_plan, plan_hash, shards_of
 

@@ -70,7 +70,9 @@ def test_poisoned_object_fails_only_its_task(tmp_path, engine, hand_model):
     assert s.tasks == len(ids) == 2 and s.units_done == 1 and s.failed_units == 1 and not s.failed_tasks
     fails = [json.loads(x) for x in (man / "grasps" / "failed.jsonl").read_text().splitlines()]
     assert [f["object_id"] for f in fails] == [poisoned]
-    assert "000000.obj" in fails[0]["error"] or "mesh" in fails[0]["error"], fails
+    from obman_gen.objects.library import ObjectLibrary
+
+    assert str(ObjectLibrary(man / "objects.jsonl").mesh_path(poisoned)) in fails[0]["error"], fails  # names the file
     good = [i for i in ids if i != poisoned]
     from grasp_planner.grasp_file import grasp_path, read_grasp_file
 
@@ -146,6 +148,18 @@ def test_worker_killed_mid_shard_is_retried_exact_counts(planned, tmp_path, engi
     assert res.returncode == 0, res.stdout + res.stderr
     assert f"0 tasks, {n_shards} shards already done" in res.stdout
     assert mtimes == {p: p.stat().st_mtime_ns for p in meta_dir.iterdir()}
+
+
+def test_render_without_grasps_fails_before_writing_anything(tmp_path):
+    """Missing inputs are one clear error from the driver: no worker starts, no dataset folder appears."""
+    from grasp_planner.grasp_file import GraspFileError
+
+    man = _manifest(tmp_path, 1, categories=("can",))
+    out = tmp_path / "ds"
+    cfg = load_config(None, _sets(man, out, TINY_RENDER + ("render.n_train=2",)))
+    with pytest.raises(GraspFileError, match="no usable grasps for split 'train'"):
+        launch(cfg, "render", "local", jobs=1, progress=False)
+    assert not out.exists() and not (man / "render_plan.json").exists()
 
 
 def test_gpu_asked_for_but_absent_is_a_clear_error(planned, tmp_path):

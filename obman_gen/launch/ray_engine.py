@@ -78,11 +78,10 @@ class RayEngine:
         remote = ray.remote(**opts)(_ray_task)
         refs = {remote.remote(cfg_dict, t, threads, events): t.key for t in tasks}
         out: dict[str, TaskResult | str] = {}
-        seen_starts = {}
         try:
             while refs:
                 ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
-                self._drain(events, progress, seen_starts)
+                self._drain(events, progress)
                 for ref in ready:
                     key = refs.pop(ref)
                     try:
@@ -92,13 +91,13 @@ class RayEngine:
                         first = str(exc).strip().splitlines()
                         out[key] = f"{type(exc).__name__}: {first[-1] if first else ''} (after {self.retries + 1} attempts)"
             time.sleep(0.2)
-            self._drain(events, progress, seen_starts)
+            self._drain(events, progress)
         finally:
             ray.kill(events.actor)
         return out
 
     @staticmethod
-    def _drain(events, progress: Progress, seen_starts: dict) -> None:
+    def _drain(events, progress: Progress) -> None:
         n = events.qsize()
         if not n:
             return
@@ -106,7 +105,6 @@ class RayEngine:
             if kind == "start":
                 if progress.starts[key]:  # a second start of a task: Ray retried it
                     progress.retried(key, f"attempt {progress.starts[key] + 1} (worker pid {val})")
-                seen_starts[key] = val
             progress.event(kind, key, val)
 
     def close(self) -> None:

@@ -21,7 +21,6 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
@@ -202,15 +201,9 @@ def add_eval_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def eval_main(args=None, **kwargs) -> int:
     """Entry point: ``args`` an argparse Namespace, a dict, a list of CLI strings, or None (sys.argv)."""
-    from obman_gen.reference.train import _kwargs
+    from obman_gen.reference.train import entry_kwargs
 
-    if args is None and not kwargs:
-        args = sys.argv[1:]
-    if isinstance(args, (list, tuple)):
-        args = add_eval_arguments(argparse.ArgumentParser(prog="obman-gen eval-reference")).parse_args(list(args))
-    kw = _kwargs(args if args is not None else {}, EVAL_ARGS)
-    kw.update(kwargs)
-    doc = evaluate(**kw)
+    doc = evaluate(**entry_kwargs(args, kwargs, add_eval_arguments, "obman-gen eval-reference", EVAL_ARGS))
     print(f"wrote {Path(doc['out_dir']) / 'metrics.json'} and metrics.md")
     return 0
 

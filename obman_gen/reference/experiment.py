@@ -118,7 +118,7 @@ def _results(evals: dict, dataset_root, split: str, stages: dict, times: dict, s
     return {"dataset_root": str(dataset_root), "split": split, "n_samples": evals["stage1"]["n_samples"],
             "n_physics": n_phys,
             "rows": rows, "checks": checks, "train_seconds_this_call": times, "seconds": seconds,
-            "evals": {k: str(Path(v.get("out_dir", "")) or "") for k, v in evals.items()}}
+            "evals": {k: str(out / f"eval_{split}") for k, (out, _, _) in stages.items()}}
 
 
 def results_markdown(doc: dict[str, Any]) -> str:

@@ -470,6 +470,18 @@ def _kwargs(args, allowed: Sequence[str]) -> dict[str, Any]:
     return {k: v for k, v in d.items() if k in allowed and v is not None}
 
 
+def entry_kwargs(args, kwargs: Mapping[str, Any], add_arguments, prog: str, allowed: Sequence[str]) -> dict[str, Any]:
+    """Keyword arguments of an entry point from ``args`` (a Namespace, a dict, a list of CLI strings,
+    or None for sys.argv) plus ``kwargs``, restricted to ``allowed``."""
+    if args is None and not kwargs:
+        args = sys.argv[1:]
+    if isinstance(args, (list, tuple)):
+        args = add_arguments(argparse.ArgumentParser(prog=prog)).parse_args(list(args))
+    kw = _kwargs(args if args is not None else {}, allowed)
+    kw.update(kwargs)
+    return kw
+
+
 def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of :func:`train_main` (for the CLI to reuse)."""
     p.add_argument("dataset_root")
@@ -496,13 +508,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def train_main(args=None, **kwargs) -> int:
     """Entry point: ``args`` an argparse Namespace, a dict, a list of CLI strings, or None (sys.argv)."""
-    if args is None and not kwargs:
-        args = sys.argv[1:]
-    if isinstance(args, (list, tuple)):
-        args = add_train_arguments(argparse.ArgumentParser(prog="obman-gen train-reference")).parse_args(list(args))
-    kw = _kwargs(args if args is not None else {}, TRAIN_ARGS)
-    kw.update(kwargs)
-    res = train(**kw)
+    res = train(**entry_kwargs(args, kwargs, add_train_arguments, "obman-gen train-reference", TRAIN_ARGS))
     print(f"trained to epoch {res['epoch']} in {res['time_s']:.0f} s; last checkpoint {res['last_checkpoint']}; "
           f"curves {Path(res['out_dir']) / 'loss_curves.png'}")
     return 0
