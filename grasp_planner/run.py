@@ -68,8 +68,8 @@ def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, An
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(side: str, mano_dir: str | None, cache_dir: str | None, manifest: str) -> None:
-    _WORKER["model"] = load_hand_model(side, mano_dir=mano_dir, cache_dir=cache_dir)
+def _init_worker(side: str, mano_dir: str | None, manifest: str) -> None:
+    _WORKER["model"] = load_hand_model(side, mano_dir=mano_dir)
     _WORKER["lib"] = ObjectLibrary(manifest)
 
 
@@ -121,7 +121,7 @@ def count_kept(grasps_dir: str | os.PathLike, ids: list[str]) -> tuple[int, int,
 
 
 def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, base_seed: int, side: str = "right",
-                  mano_dir: str | None = None, cache_dir: str | None = None, split: str | None = None,
+                  mano_dir: str | None = None, split: str | None = None,
                   category: str | None = None, ids: list[str] | None = None, limit: int | None = None,
                   jobs: int = 1, params: PlannerParams | None = None, force: bool = False) -> GraspRunSummary:
     """Plan every selected object; objects with a finished, compatible grasp file are skipped.
@@ -133,7 +133,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
     if params.vhacd_cache_dir is None:
         params.vhacd_cache_dir = str(grasps_dir / ".vhacd_cache")
     lib = ObjectLibrary(manifest)
-    model = load_hand_model(side, mano_dir=mano_dir, cache_dir=cache_dir)
+    model = load_hand_model(side, mano_dir=mano_dir)
     todo_ids = ids or lib.ids(split=split, category=category)
     if limit:
         todo_ids = todo_ids[:limit]
@@ -146,7 +146,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
         else:
             todo.append(oid)
     results, failures = [], []
-    init = (side, mano_dir, cache_dir, str(manifest))
+    init = (side, mano_dir, str(manifest))
     bar = tqdm(total=len(todo), desc="grasps", unit="obj", disable=None)
     if jobs <= 1:
         _init_worker(*init)

@@ -14,7 +14,7 @@ from obman_gen.objects.library import ObjectLibrary
 
 def compute_contact_zones(cfg, manifests_dir: Path, picture_dir: Path | None = None,
                           radius: float = 0.003, threshold: float = 0.08) -> dict:
-    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None)
+    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
     lib = ObjectLibrary(manifests_dir / "objects.jsonl")
 
     def grasps():

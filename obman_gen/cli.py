@@ -17,8 +17,7 @@ from obman_gen.config import Config, ConfigError, config_toml, load_config, writ
 def _hand(cfg: Config, side: str | None = None):
     from obman_gen.hand import load_hand_model
 
-    return load_hand_model(side or cfg.hand.side, mano_dir=cfg.paths.mano_dir or None,
-                           cache_dir=cfg.paths.cache_dir or None)
+    return load_hand_model(side or cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
 
 
 def cmd_config(cfg: Config, args: argparse.Namespace) -> int:
@@ -38,16 +37,27 @@ def export_hand(cfg: Config, out_dir: Path) -> dict[str, Path]:
             (out_dir / f"{name}.source.txt").write_text(f"{model.path}\nsha256 {model.sha256}\n")
             written[side] = Path(model.path)
         else:
-            # Byte-identical copy, so the checksum recorded by grasps and datasets matches.
+            # The shipped file's content, byte for byte, as a plain MANO-format pickle.
+            from obman_gen.assets import embedded_hand_bytes
             from obman_gen.atomic import write_bytes
 
-            write_bytes(out_dir / name, Path(model.path).read_bytes())
+            write_bytes(out_dir / name, embedded_hand_bytes(side))
             written[side] = out_dir / name
     return written
 
 
 def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
+    if args.rebuild:  # maintainers: regenerate the shipped embedded hand and body
+        import logging
+
+        from obman_gen.assets.rebuild import rebuild_assets
+
+        logging.basicConfig(level=logging.INFO, format="%(message)s")
+        manifest = rebuild_assets(args.out) if args.out else rebuild_assets()
+        print(f"embedded assets {manifest['version']}: " + ", ".join(
+            f"{name} ({e['vertices']} vertices, sha256 {e['sha256'][:12]})" for name, e in manifest["files"].items()))
+        return 0
     out = Path(args.out or Path(cfg.paths.assets_dir) / "hand_model")
     written = export_hand(cfg, out)
     model = _hand(cfg)
@@ -116,7 +126,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     ids = [i for c in cfg.objects.categories
            for i in lib.ids(split="train", category=c)[: cfg.demo.grasp_objects_per_category]]
     plan_manifest(manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
-                  mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None, ids=ids,
+                  mano_dir=cfg.paths.mano_dir or None, ids=ids,
                   jobs=cfg.demo.jobs, params=_planner_params(cfg))
     print(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
     compute_contact_zones(cfg, manifests, root)
@@ -156,7 +166,7 @@ def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
     manifests = Path(cfg.paths.manifests_dir)
     summary = plan_manifest(
         manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
-        mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None,
+        mano_dir=cfg.paths.mano_dir or None,
         split=args.split, category=args.category, limit=args.limit, jobs=args.jobs or cfg.grasps.jobs,
         params=_planner_params(cfg), force=args.force,
     )
@@ -250,7 +260,7 @@ def _int_ranges(text: str) -> list[int]:
 
 COMMANDS = {
     "config": (cmd_config, "print the resolved configuration as TOML"),
-    "hand": (cmd_hand, "build (embedded) or check (MANO) the hand model and write its files"),
+    "hand": (cmd_hand, "write the hand model files in use (embedded or MANO); --rebuild regenerates the shipped ones"),
     "assets": (cmd_assets, "hand model files + the object manifest (manifests/objects.jsonl)"),
     "grasps": (cmd_grasps, "plan grasps for the objects of the manifest (manifests/grasps/)"),
     "contact-zones": (cmd_contact_zones, "hand contact zones over the kept grasps (manifests/contact_zones.json)"),
@@ -275,6 +285,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp = sub.add_parser(name, help=help_text)
         if name in ("hand", "sheets", "demo", "contact-zones"):
             sp.add_argument("--out", help="output folder (default from the config)")
+        if name == "hand":
+            sp.add_argument("--rebuild", action="store_true",
+                            help="maintainers: regenerate the embedded hand and body into obman_gen/assets "
+                                 "(or --out) with the procedural generators, and their ASSETS.json")
         if name == "render":
             sp.add_argument("--shard", type=int, help="shard id (default: every shard in turn)")
             sp.add_argument("--in-process", action="store_true", help="render in this process (no worker recycling)")

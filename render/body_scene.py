@@ -17,35 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from obman_gen.assets import embedded_body
 from obman_gen.scene import MaterialSpec, MeshSpec
 from obman_gen.seeding import derive_rng
-
-
-def cached_body(hand_model, seed: int = 0, cache_dir: str | None = None):
-    """The embedded body for this hand, built once per machine (a few seconds) and pickled in the
-    cache keyed by the body generator's source and the hand file's checksum."""
-    import hashlib
-    import pickle
-    from pathlib import Path
-
-    import obman_gen.body as body_pkg
-    from obman_gen.atomic import write_pickle
-    from obman_gen.body import build_embedded_body
-    from obman_gen.hand.embedded_file import default_cache_dir
-
-    h = hashlib.sha256(hand_model.sha256.encode() + str(seed).encode())
-    for f in sorted(Path(body_pkg.__file__).parent.glob("*.py")):
-        h.update(f.read_bytes())
-    path = Path(cache_dir or default_cache_dir()) / "body" / f"embedded_body_{h.hexdigest()[:16]}.pkl"
-    if path.is_file():
-        try:
-            with open(path, "rb") as fh:
-                return pickle.load(fh)
-        except Exception:  # a damaged cache entry is rebuilt
-            pass
-    body = build_embedded_body(seed=seed, hand=hand_model if hand_model.source == "embedded" else None)
-    write_pickle(path, body, protocol=4)
-    return body
 
 
 class BodyCoversCamera(Exception):
@@ -63,11 +37,10 @@ class PlacedBody:
 
 
 class BodyPlacer:
-    """Builds the body once per worker; per sample, fits it to the hand's wrist frame."""
+    """Loads the shipped embedded body once per worker; per sample, fits it to the hand's wrist frame."""
 
-    def __init__(self, hand_model, seed: int = 0, texture_size: int = 256, cache_dir: str | None = None,
-                 mocap: str | None = None, split: str = "train", textures_dir: str | None = None,
-                 atlas_size: int | None = None):
+    def __init__(self, hand_model, texture_size: int = 256, mocap: str | None = None, split: str = "train",
+                 textures_dir: str | None = None, atlas_size: int | None = None):
         self.hand = hand_model
         self.textures = None
         if textures_dir:  # user clothing/body textures, split like the hand textures
@@ -77,7 +50,7 @@ class BodyPlacer:
             self.texture_items = list(self.textures.split(split))
             if not self.texture_items:
                 raise ValueError(f"{textures_dir}: no body textures for split {split!r}")
-        self.body = cached_body(hand_model, seed, cache_dir)
+        self.body = embedded_body()
         self.split = split
         self.mocap = None
         if mocap:

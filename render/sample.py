@@ -42,8 +42,7 @@ class SampleRenderer:
         self.cfg, self.split = cfg, split
         r = cfg.render
         self.out = Path(cfg.paths.out_dir)
-        self.model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None,
-                                     cache_dir=cfg.paths.cache_dir or None)
+        self.model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
         manifests = Path(cfg.paths.manifests_dir)
         self.lib = ObjectLibrary(manifests / "objects.jsonl")
         self.grasps = GraspIndex(self.lib, manifests / "grasps", self.model, split)

@@ -147,7 +147,7 @@ class SceneSampler:
         elif body:
             from render.body_scene import BodyPlacer
 
-            self.body = BodyPlacer(model, texture_size=texture_size, cache_dir=cache_dir, mocap=mocap, split=split,
+            self.body = BodyPlacer(model, texture_size=texture_size, mocap=mocap, split=split,
                                    textures_dir=body_textures_dir)
         self._load = lru_cache(maxsize=32)(self.lib.load)
         # Hand faces split into palm (the wrist part) and fingers for the labels.

@@ -1,7 +1,23 @@
-"""Shared fixtures: the embedded hand is built once per machine (cached) and loaded once per session."""
+"""Shared fixtures. The suite is hermetic: every cache goes to a session temporary folder,
+never the user's (``OBMAN_GEN_CACHE``), and the hand is the shipped embedded one."""
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+
 import pytest
+
+_CACHE = tempfile.mkdtemp(prefix="obman_gen_test_cache_")
+
+
+def pytest_configure(config):
+    # Set before any test module imports obman_gen, so no code path sees the user's cache.
+    os.environ["OBMAN_GEN_CACHE"] = _CACHE
+
+
+def pytest_unconfigure(config):
+    shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

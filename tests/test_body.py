@@ -280,9 +280,8 @@ def _sleeve_edge_rows(body, raster, alpha_img, chart, size):
     c0, c1, r0, r1 = int(np.ceil(u0 * size)), int(u1 * size), int(np.ceil((1 - v1) * size)), int((1 - v0) * size)
     m, al = raster.mask[r0:r1, c0:c1], alpha_img[r0:r1, c0:c1]
     rows = []
-    for j in range(m.shape[1]):
-        if m[:, j].sum() < 0.8 * m.shape[0]:  # the seam's partial columns
-            continue
+    full = np.flatnonzero(m.sum(axis=0) >= 0.8 * m.shape[0])  # not the seam's partial columns
+    for j in full[2:-2]:  # nor the two beside them, whose texels see the faces across the UV cut
         k = np.flatnonzero(m[:, j] & (al[:, j] > 0.5))
         assert len(k), "no sleeve in a full column"
         i = k[0]

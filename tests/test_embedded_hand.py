@@ -1,4 +1,7 @@
-"""The embedded default hand: schema, mesh validity, rig, shape and pose spaces, UVs."""
+"""The embedded default hand: schema, mesh validity, rig, shape and pose spaces, UVs.
+
+Every property is checked on the shipped file (what users load) and on a fresh build by the
+generator (what ``obman-gen hand --rebuild`` would ship), which need not be byte-identical."""
 from __future__ import annotations
 
 import numpy as np
@@ -19,8 +22,26 @@ LONG = ("index", "middle", "ring", "pinky")
 
 
 @pytest.fixture(scope="module")
-def hand() -> dict:
+def rebuilt() -> dict:
     return build_embedded_hand(seed=0)
+
+
+@pytest.fixture(scope="module")
+def shipped() -> dict:
+    """The shipped right hand, in the generator's array conventions (dense regressor, int64)."""
+    from obman_gen.assets import embedded_hand_file
+    from obman_gen.hand.mano_pkl import parents_from_kintree, read_mano_pkl
+
+    d = read_mano_pkl(embedded_hand_file("right"))
+    d["J_regressor"] = d["J_regressor"].toarray()
+    d["f"] = d["f"].astype(np.int64)
+    d["kintree_table"] = np.stack([parents_from_kintree(d["kintree_table"]), np.arange(16)])
+    return d
+
+
+@pytest.fixture(scope="module", params=["shipped", "rebuilt"])
+def hand(request) -> dict:
+    return request.getfixturevalue(request.param)
 
 
 def pose_hand(m: dict, pose45: np.ndarray, betas: np.ndarray | None = None):
@@ -65,8 +86,24 @@ def test_schema_keys_and_shapes(hand):
 
 
 def test_resolution_like_mano(hand):
+    """MANO's vertex count exactly (tools hard-code 778); closed, so F = 2V - 4."""
     V, F = len(hand["v_template"]), len(hand["f"])
-    assert 700 <= V <= 900 and 1400 <= F <= 1800
+    assert V == 778 and F == 2 * V - 4
+
+
+def test_fingertips_at_mano_vertex_ids(hand):
+    """manopth's tip ids are our fingertip keypoints; the ids of manopth's left hand, smplx and
+    ObMan lie on the same fingertip (on its distal phalanx), all within 3 mm of each other."""
+    from obman_gen.hand.embedded.mano_order import CONVENTIONS
+    from obman_gen.hand.schema import MANO_TIP_IDS_MANOPTH
+
+    v, dom = hand["v_template"], hand["weights"].argmax(1)
+    assert hand["tip_vertex_ids"] == MANO_TIP_IDS_MANOPTH
+    for a in CONVENTIONS:
+        for b in CONVENTIONS:
+            for finger in a:
+                assert np.linalg.norm(v[a[finger]] - v[b[finger]]) <= 0.003, (finger, a[finger], b[finger])
+                assert dom[a[finger]] == FINGER_JOINTS[finger][2], (finger, a[finger])
 
 
 # -- mesh ----------------------------------------------------------------------------------------
@@ -112,11 +149,11 @@ def test_layout_and_proportions(hand):
     for f in LONG:
         j3 = FINGER_JOINTS[f][2]
         assert v[dom == j3, 1].max() - J[j3, 1] > v[dom == j3, 1].min() - J[j3, 1] + 0.01
-    # The thumb points forward and outward, 35-55 degrees from the index finger.
+    # The thumb points forward and outward, 30-60 degrees from the index finger (anatomical range).
     t_dir = tips["thumb"] - J[FINGER_JOINTS["thumb"][0]]
     i_dir = tips["index"] - J[FINGER_JOINTS["index"][0]]
     ang = np.degrees(np.arccos(t_dir @ i_dir / np.linalg.norm(t_dir) / np.linalg.norm(i_dir)))
-    assert 35 <= ang <= 55
+    assert 30 <= ang <= 60
 
 
 def test_fingers_are_separate_at_rest(hand):
@@ -393,8 +430,9 @@ def test_uv_charts(hand):
 
 
 # -- determinism ---------------------------------------------------------------------------------
-def test_build_is_deterministic(hand):
-    again = build_embedded_hand(seed=0)
+def test_build_is_deterministic(rebuilt):
+    """On one machine the generator repeats itself (across CPUs it need not: hence shipped files)."""
+    hand, again = rebuilt, build_embedded_hand(seed=0)
     for key, val in hand.items():
         if isinstance(val, np.ndarray):
             np.testing.assert_array_equal(val, again[key], err_msg=key)

@@ -29,7 +29,7 @@ def dataset_root(tmp_path_factory) -> tuple[Path, dict]:
     root = tmp_path_factory.mktemp("loader") / "ds"  # no 'rgb'/'jpg' in the path (obman_train's replace)
     truth = fabricate_dataset(root, "train", TRAIN_IDS, size=256, original_ids=ORIGINAL)
     fabricate_dataset(root, "val", range(3), size=128, seed=1)
-    fabricate_dataset(root, "test", range(2), size=64, seed=2, n_verts=771)  # the embedded hand's size
+    fabricate_dataset(root, "test", range(2), size=64, seed=2)
     meta = root / "train" / "meta"
     (meta / ".00000003.pkl.abc123.pkl.tmp").write_bytes(b"half-written")  # the writer's temporary name
     (meta / "notes.txt").write_text("not a sample")
@@ -299,12 +299,15 @@ def test_hand_model_dir_gives_faces(dataset_root, hand_model, tmp_path):
     from obman_gen.hand import save_mano_pkl
 
     root, _ = dataset_root
-    save_mano_pkl(tmp_path / "EMBEDDED_RIGHT.pkl", hand_model.to_mano_dict())
-    ds = ObManDataset(root, "test", mode="hand", hand_model_dir=tmp_path)
+    model_dir = tmp_path / "hand_model"
+    save_mano_pkl(model_dir / "EMBEDDED_RIGHT.pkl", hand_model.to_mano_dict())
+    ds = ObManDataset(root, "test", mode="hand", hand_model_dir=model_dir)
     assert torch.equal(ds.hand_faces["right"], torch.from_numpy(np.asarray(hand_model.faces, np.int64)))
     assert ds[0]["verts3d"].shape == (hand_model.n_verts, 3)
-    with pytest.raises(ValueError, match="778"):  # 771-vertex model, 778-vertex hands
-        ObManDataset(root, "val", mode="hand", hand_model_dir=tmp_path)
+    other = tmp_path / "other_hand"  # hands of another model: refused, naming both counts
+    fabricate_dataset(other, "val", range(2), size=64, seed=3, n_verts=hand_model.n_verts + 7)
+    with pytest.raises(ValueError, match=rf"{hand_model.n_verts} vertices, .* \[{hand_model.n_verts + 7}\]"):
+        ObManDataset(other, "val", mode="hand", hand_model_dir=model_dir)
     with pytest.raises(FileNotFoundError):
         ObManDataset(root, "test", mode="hand", hand_model_dir=tmp_path / "nothing")
 

@@ -281,10 +281,10 @@ def test_fit_to_hand_with_mocap(body, tmp_path):
 @pytest.fixture(scope="module")
 def embedded_smplh(tmp_path_factory, hand_model):
     from obman_gen.body.smplh_export import write_embedded_smplh
-    from render.body_scene import cached_body
+    from obman_gen.assets import embedded_body
 
     d = tmp_path_factory.mktemp("embedded_smplh")
-    body = cached_body(hand_model)
+    body = embedded_body()
     write_embedded_smplh(d, body, hand_model, gender="male")
     return load_smplh(d, "male"), body
 

@@ -17,7 +17,7 @@ import trimesh
 from skimage.measure import marching_cubes
 
 from ..hand.embedded.remesh import collapse_short_edges, flip_edges, relax, split_long_edges
-from ..hand.embedded.surface import _clean, _decimate, _project, _unit_rows
+from ..hand.embedded.surface import _clean, _decimate, _unit_rows, project_onto
 from .shape import BodySDF
 
 
@@ -97,8 +97,8 @@ def extract_mesh(field: BodySDF, h: Callable[[np.ndarray], np.ndarray], spacing:
         mesh.invert()
     mesh = _decimate(mesh, decimate_faces)
     normal = lambda p: _unit_rows(field.gradient(p))  # noqa: E731
-    v, f = remesh(mesh.vertices, mesh.faces, h, lambda p: _project(field, p, iters=2), normal, remesh_iters)
-    v = _project(field, v, iters=2)
+    v, f = remesh(mesh.vertices, mesh.faces, h, lambda p: project_onto(field, p, iters=2), normal, remesh_iters)
+    v = project_onto(field, v, iters=2)
     out = _clean(v, f)
     if out is None:
         raise RuntimeError("remeshing broke the body mesh's manifoldness")

@@ -25,7 +25,7 @@ from .skinning import CHAIN_NAMES, skinning_weights
 from .uv import uv_charts
 from .wrist import WristProfile, measure_wrist_profile
 
-VERSION = "1.0"
+VERSION = "2.0"  # 2.0: fitted to the 778-vertex embedded hand, shipped as a file
 
 
 @dataclass
@@ -187,7 +187,8 @@ def build_embedded_body(seed: int = 0, hand=None, spacing: float = 0.006, detail
             "vertex_chain": chain, "vertex_arc": arc, "chains": CHAIN_NAMES,
             # (V,3) signed per-vertex coverage (m) of each garment of "garments" (regions.garment_fields)
             "garment_fields": fields, "garments": GARMENTS,
-            "wrist_profile": {"x_seam": wrist.x_seam, "centre": wrist.centre, "radii": wrist.radii},
+            "wrist_profile": {"x_seam": wrist.x_seam, "centre": wrist.centre, "radii": wrist.radii,
+                              "lift": wrist.lift},
             "shape_params": vars(params).copy(), "outfit": vars(outfit).copy(),
             "ground_y": GROUND_Y * scale, "head_top_y": HEAD_TOP_Y * scale,
             "hand_length_m": hand_length(hand), "detail": float(detail),
@@ -198,4 +199,5 @@ def build_embedded_body(seed: int = 0, hand=None, spacing: float = 0.006, detail
 
 def wrist_profile_of(body: BodyModel) -> WristProfile:
     p = body.extras["wrist_profile"]
-    return WristProfile(float(p["x_seam"]), np.asarray(p["centre"]), np.asarray(p["radii"]))
+    return WristProfile(float(p["x_seam"]), np.asarray(p["centre"]), np.asarray(p["radii"]),
+                        None if p.get("lift") is None else np.asarray(p["lift"]))

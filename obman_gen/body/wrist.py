@@ -30,6 +30,9 @@ SHRINK = 0.0003
 #: Distal of the seam the forearm narrows this fast (m per m) and is capped this far (m) in.
 INNER_TAPER = 0.25
 INNER_DEPTH = 0.008
+#: Proximal of the seam the forearm must cover the hand's stump from ``COVER[0]`` to ``COVER[1]``
+#: (m) toward the elbow: a faceted or slanted stump can widen there at some angle.
+COVER = (0.001, 0.004)
 
 
 @dataclass(frozen=True)
@@ -44,20 +47,30 @@ class WristProfile:
     x_seam: float
     centre: np.ndarray
     radii: np.ndarray
+    #: (N,) how much (m) the forearm must widen just proximal of the seam to cover the stump there
+    lift: np.ndarray | None = None
 
     def radius(self, theta: np.ndarray) -> np.ndarray:
-        n = len(self.radii)
-        t = (np.asarray(theta) + np.pi) * (n / (2 * np.pi))
-        i0 = np.floor(t).astype(np.int64)
-        w = t - i0
-        i0 %= n
-        return (1.0 - w) * self.radii[i0] + w * self.radii[(i0 + 1) % n]
+        return _periodic(self.radii, theta)
+
+    def lift_at(self, theta: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(theta)) if self.lift is None else _periodic(self.lift, theta)
 
     def half_extents(self) -> tuple[float, float]:
         """(ry, rz): the profile's half-height (dorsal-palmar) and half-width (radial-ulnar)."""
         t = np.linspace(-np.pi, np.pi, 721)
         r = self.radius(t)
         return float(np.ptp(r * np.sin(t)) / 2), float(np.ptp(r * np.cos(t)) / 2)
+
+
+def _periodic(table: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Linear periodic interpolation of a table at angles -pi + 2 pi i / N."""
+    n = len(table)
+    t = (np.asarray(theta) + np.pi) * (n / (2 * np.pi))
+    i0 = np.floor(t).astype(np.int64)
+    w = t - i0
+    i0 %= n
+    return (1.0 - w) * table[i0] + w * table[(i0 + 1) % n]
 
 
 def _section_segments(mesh: trimesh.Trimesh, x: float) -> np.ndarray:
@@ -128,7 +141,12 @@ def measure_wrist_profile(hand_verts: np.ndarray, hand_faces: np.ndarray, x_seam
         raise ValueError(f"the hand mesh has no wrist section at x={x_seam:.4f}")
     p = seg.reshape(-1, 2)
     centre = 0.5 * (p.min(0) + p.max(0))
-    return WristProfile(x_seam=float(x_seam), centre=centre, radii=polar_radii(seg, centre))
+    radii = polar_radii(seg, centre)
+    # The stump's envelope just proximal of the seam, around the same centre (SHRINK clear of it).
+    ahead = [_section_segments(mesh, x) for x in np.linspace(x_seam + COVER[0], x_seam + COVER[1], 7)]
+    envelope = np.max([polar_radii(a, centre) for a in ahead if len(a) >= 6] or [np.zeros_like(radii)], axis=0)
+    lift = np.maximum(envelope + SHRINK - (radii - SHRINK), 0.0)
+    return WristProfile(x_seam=float(x_seam), centre=centre, radii=radii, lift=lift)
 
 
 def smoothstep01(t: np.ndarray) -> np.ndarray:
@@ -162,6 +180,7 @@ class ForearmLoft:
 
     def _radius(self, theta: np.ndarray, x: np.ndarray) -> np.ndarray:
         rw = self.profile.radius(theta) - SHRINK - INNER_TAPER * np.maximum(self.profile.x_seam - x, 0.0)
+        rw = rw + self.profile.lift_at(theta) * smoothstep01((x - self.profile.x_seam) / COVER[0])
         re = 1.0 / np.sqrt((np.sin(theta) / self.elbow_ry) ** 2 + (np.cos(theta) / self.elbow_rz) ** 2)
         g = self._blend(x)
         return rw + g * (re - rw)

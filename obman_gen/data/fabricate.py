@@ -214,7 +214,7 @@ def fabricate_dataset(root: str | os.PathLike, split: str = "train", ids: list[i
                       shapenet_root: str | os.PathLike | None = None, n_verts: int = 778) -> dict[int, dict]:
     """Write samples ``ids`` of ``split`` (``original_ids`` the original way, the rest ours).
 
-    ``n_verts``: hand vertices (778 as MANO / ObMan, 771 as the embedded hand).
+    ``n_verts``: hand vertices (778 as MANO, ObMan and the embedded hand).
     Objects go to ``<root>/objects`` or, with ``shapenet_root``, ShapeNet-style under it (and
     the dataset then has no objects/ folder). Returns {id: {'meta', 'views', 'geom'}}.
     """

@@ -8,6 +8,7 @@ pickled state, then turns the stubs into numpy arrays.
 """
 from __future__ import annotations
 
+import gzip
 import os
 import pickle
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse
 
-from obman_gen.atomic import write_pickle
+from obman_gen.atomic import write_bytes
 from obman_gen.hand.schema import N_JOINTS, REQUIRED_KEYS
 
 
@@ -100,7 +101,8 @@ def read_mano_pkl(path: str | os.PathLike) -> dict[str, Any]:
             f"or leave it empty to use the embedded hand."
         )
     try:
-        with open(path, "rb") as fh:
+        # The embedded hand ships gzipped; MANO's release and datasets' copies are plain pickles.
+        with (gzip.open if path.suffix == ".gz" else open)(path, "rb") as fh:
             raw = _MANOUnpickler(fh, encoding="latin1").load()
     except Exception as exc:  # pickle raises many types; name the file in every case
         raise MANOFileError(f"{path}: not a readable MANO pickle ({type(exc).__name__}: {exc})") from exc
@@ -139,10 +141,15 @@ def parents_from_kintree(kintree_table: np.ndarray) -> np.ndarray:
 
 
 def save_mano_pkl(path: str | os.PathLike, data: dict[str, Any]) -> None:
-    """Write a model dict in the MANO release's layout (plain numpy, sparse regressor).
+    """Write a model dict in the MANO release's layout (see :func:`mano_pkl_bytes`), atomically."""
+    write_bytes(path, mano_pkl_bytes(data, path))
+
+
+def mano_pkl_bytes(data: dict[str, Any], path: str | os.PathLike = "<memory>") -> bytes:
+    """A model dict pickled in the MANO release's layout (plain numpy, sparse regressor).
 
     Extra keys (UVs, joint axes, ...) are kept; MANO consumers ignore them.
-    Written atomically with pickle protocol 2 so Python-2-era tools can read it.
+    Pickle protocol 2, so Python-2-era tools can read it.
     """
     validate_mano_dict(data, path)
     out: dict[str, Any] = {}
@@ -160,4 +167,4 @@ def save_mano_pkl(path: str | os.PathLike, data: dict[str, Any]) -> None:
         else:
             out[k] = v
     assert out["kintree_table"].shape == (2, N_JOINTS)
-    write_pickle(path, out, protocol=2)
+    return pickle.dumps(out, protocol=2)

@@ -2,6 +2,7 @@
 the conventions the rest of obman-gen relies on (keypoint order, tips, parts, limits)."""
 from __future__ import annotations
 
+import gzip
 import hashlib
 import os
 from dataclasses import dataclass, field
@@ -18,10 +19,10 @@ from obman_gen.hand.schema import (
     FINGERS,
     JOINT_NAMES,
     KEYPOINT_NAMES,
-    MANO_TIP_IDS_MANOPTH,
     N_JOINTS,
     N_SHAPE,
     keypoint_joint_index,
+    mano_tip_ids,
 )
 
 
@@ -174,8 +175,10 @@ class HandModel:
 
 
 def file_sha256(path: str | os.PathLike) -> str:
+    """sha256 of a model file's pickle (of the decompressed content for ``.gz``), so the shipped
+    embedded hand and its plain copy next to a dataset have one checksum."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with (gzip.open if Path(path).suffix == ".gz" else open)(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
@@ -191,7 +194,7 @@ def model_from_dict(data: dict[str, Any], side: str, source: str, path: str = ""
         tips = {k: int(v) for k, v in dict(data["tip_vertex_ids"]).items()}
         convention = str(data.get("tip_convention", source))
     elif len(v_template) == 778:
-        tips, convention = dict(MANO_TIP_IDS_MANOPTH), "manopth"
+        tips, convention = mano_tip_ids(side), "manopth"
     else:
         raise MANOFileError(
             f"{path}: no 'tip_vertex_ids' and {len(v_template)} vertices (not MANO's 778), so the "
@@ -235,16 +238,13 @@ def load_hand_file(path: str | os.PathLike, side: str, source: str) -> HandModel
     return model_from_dict(data, side=side, source=source, path=str(path), sha256=file_sha256(path))
 
 
-def load_hand_model(side: str = "right", mano_dir: str | os.PathLike | None = None,
-                    cache_dir: str | os.PathLike | None = None) -> HandModel:
+def load_hand_model(side: str = "right", mano_dir: str | os.PathLike | None = None) -> HandModel:
     """The hand model used everywhere in obman-gen.
 
     Args:
         side: 'right' or 'left'.
         mano_dir: folder with the real MANO release (``MANO_RIGHT.pkl`` / ``MANO_LEFT.pkl``);
-            None or '' selects the embedded procedural hand.
-        cache_dir: where the embedded hand file is generated and cached (default
-            ``$OBMAN_GEN_CACHE`` or ``~/.cache/obman-gen``).
+            None or '' selects the embedded hand shipped in :mod:`obman_gen.assets`.
     """
     if side not in ("right", "left"):
         raise ValueError(f"side must be 'right' or 'left', got {side!r}")
@@ -254,6 +254,7 @@ def load_hand_model(side: str = "right", mano_dir: str | os.PathLike | None = No
         if not path.is_file() and (mano_dir / "models" / path.name).is_file():
             path = mano_dir / "models" / path.name  # the release's own folder layout
         return load_hand_file(path, side=side, source="mano")
-    from obman_gen.hand.embedded_file import embedded_hand_path
+    from obman_gen.assets import embedded_hand_bytes, embedded_hand_file
 
-    return load_hand_file(embedded_hand_path(side, cache_dir), side=side, source="embedded")
+    embedded_hand_bytes(side)  # checks the shipped file against its recorded sha256
+    return load_hand_file(embedded_hand_file(side), side=side, source="embedded")

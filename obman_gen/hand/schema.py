@@ -32,8 +32,19 @@ KEYPOINT_NAMES: tuple[str, ...] = ("wrist",) + tuple(
 
 #: Fingertip vertex ids of the real MANO release, thumb..pinky (manopth convention).
 MANO_TIP_IDS_MANOPTH = {"thumb": 745, "index": 317, "middle": 444, "ring": 556, "pinky": 673}
+#: manopth reads the left hand's middle tip from vertex 445.
+MANO_TIP_IDS_MANOPTH_LEFT = {**MANO_TIP_IDS_MANOPTH, "middle": 445}
+#: smplx's default fingertip vertex ids for MANO (``vertex_ids['mano']``).
+MANO_TIP_IDS_SMPLX = {"thumb": 744, "index": 320, "middle": 443, "ring": 554, "pinky": 671}
 #: Fingertip vertex ids used by the original ObMan ground truth.
 MANO_TIP_IDS_OBMAN = {"thumb": 744, "index": 333, "middle": 443, "ring": 554, "pinky": 672}
+
+
+
+def mano_tip_ids(side: str) -> dict[str, int]:
+    """manopth's fingertip vertex ids for ``side`` (what MANO files without ``tip_vertex_ids`` use)."""
+    return dict(MANO_TIP_IDS_MANOPTH if side == "right" else MANO_TIP_IDS_MANOPTH_LEFT)
+
 
 #: Keypoint index of the hand root used for placement (middle-finger MCP).
 ROOT_KEYPOINT = KEYPOINT_NAMES.index("middle1")

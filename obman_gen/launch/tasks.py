@@ -66,7 +66,7 @@ def grasp_tasks(cfg: Config, split: str | None = None, category: str | None = No
 
     manifests = Path(cfg.paths.manifests_dir)
     lib = ObjectLibrary(manifests / "objects.jsonl")
-    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None)
+    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
     ids = lib.ids(split=split, category=category)
     if limit:
         ids = ids[:limit]
@@ -88,7 +88,7 @@ def _run_grasps(cfg: Config, task: Task, report: Report) -> TaskResult:
 
     manifests = Path(cfg.paths.manifests_dir)
     grasps_dir = manifests / "grasps"
-    init = (cfg.hand.side, cfg.paths.mano_dir or None, cfg.paths.cache_dir or None, str(manifests / "objects.jsonl"))
+    init = (cfg.hand.side, cfg.paths.mano_dir or None, str(manifests / "objects.jsonl"))
     if _GRASP_WORKER.get("init") != init:  # the hand and library load once per worker process
         grun._init_worker(*init)
         _GRASP_WORKER["init"] = init
@@ -172,7 +172,7 @@ def _check_render_inputs(cfg: Config, splits: list[str]) -> None:
         return
     manifests = Path(cfg.paths.manifests_dir)
     lib = ObjectLibrary(manifests / "objects.jsonl")
-    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None)
+    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
     for split in splits:
         GraspIndex(lib, manifests / "grasps", model, split)
 

@@ -11,19 +11,20 @@ import numpy as np
 
 from ..schema import JOINT_NAMES, N_JOINTS
 from .kinematics import pose_from_dofs
+from .mano_order import N_MANO_VERTS, mano_permutation, n_tip_neighbours, refine_tips, reorder_vertices
 from .collisions import CollisionModel
 from .pose_space import fit_pca, sample_postures
 from .postures import canonical_postures
 from .regressor import joint_regressor
 from .shape_space import SHAPE_COMPONENTS, shape_space
-from .skeleton import HandParams, build_skeleton, kintree_table
-from .skinning import skinning_weights, tip_vertex_ids
-from .surface import HandSDF, extract_mesh
+from .skeleton import FINGER_JOINTS, HandParams, build_skeleton, kintree_table
+from .skinning import check_tip_parts, skinning_weights
+from .surface import HandSDF, extract_mesh, project_onto
 from .uv import uv_charts
 
-VERSION = "1.0"
+VERSION = "2.0"  # 2.0: exactly 778 vertices, fingertips at MANO's vertex ids
 N_POSTURES = 2000
-TARGET_FACES = 1540
+TARGET_FACES = 1500  # remeshing lands a little below 778 vertices; edge splits make it exact
 
 
 def palm_width(verts: np.ndarray, weights: np.ndarray, skel) -> float:
@@ -38,6 +39,7 @@ def build_embedded_hand(seed: int = 0) -> dict:
     """Build the embedded right hand (MANO schema + the extras of ``schema.EXTRA_KEYS``).
 
     Frame: metres, wrist joint at the origin, fingers along -x, dorsum +y, thumb +z.
+    Exactly 778 vertices in an order MANO tools read (see :mod:`.mano_order`).
 
     Returns:
         dict with ``v_template`` (V,3), ``f`` (F,3) int64, ``kintree_table`` (2,16) int64,
@@ -50,9 +52,12 @@ def build_embedded_hand(seed: int = 0) -> dict:
     params = HandParams()
     skel = build_skeleton(params)
     field = HandSDF(skel)
-    mesh = extract_mesh(field, target_faces=TARGET_FACES)
-    v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
-    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    mesh = extract_mesh(field, target_faces=TARGET_FACES, n_vertices=N_MANO_VERTS - n_tip_neighbours())
+    tip_points = {name: skel.tip(name) for name in FINGER_JOINTS}
+    v, f, tips = refine_tips(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64),
+                       tip_points, lambda p: project_onto(field, p))
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    f = np.ascontiguousarray(f, dtype=np.int64)
 
     weights, coords = skinning_weights(skel, v, f, field.part_distances(v))
     shapedirs, joint_dirs = shape_space(skel, v, weights)
@@ -64,10 +69,10 @@ def build_embedded_hand(seed: int = 0) -> dict:
     mean, components, coeffs = fit_pca(pose_from_dofs(dofs, skel.joint_axes))
 
     vt, ft, uv_layout = uv_charts(skel, v, f, weights)
-    tips = tip_vertex_ids(skel, v, weights)
+    check_tip_parts(tips, weights)
     middle_tip = v[tips["middle"]]
 
-    return {
+    model = {
         "v_template": v,
         "f": f,
         "kintree_table": kintree_table(),
@@ -104,5 +109,7 @@ def build_embedded_hand(seed: int = 0) -> dict:
             "postures": {k: np.asarray(d, dtype=np.float64) for k, d in postures.items()},
             "uv_layout": uv_layout,
             "params": params.summary(),
+            "vertex_order": "MANO-compatible: fingertips at manopth's ids, neighbours at smplx's and ObMan's",
         },
     }
+    return reorder_vertices(model, mano_permutation(v, tips, weights.argmax(axis=1)))

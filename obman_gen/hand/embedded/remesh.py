@@ -64,27 +64,60 @@ def split_long_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray]
             break
         long = long[np.argsort(-length[long])]
         used = np.zeros(len(f), bool)
-        new_v = [v]
-        new_f = []
-        keep = np.ones(len(f), bool)
-        n_v = len(v)
+        chosen = []
         for e in long:
-            f1, f2 = ef[e]
-            if used[f1] or used[f2]:
-                continue
-            used[f1] = used[f2] = True
-            a, b = edges[e]
-            if not _oriented(f[f1], a, b):
-                f1, f2 = f2, f1
-            c, d = _opposite(f[f1], a, b), _opposite(f[f2], a, b)
-            m = n_v
-            n_v += 1
-            new_v.append(0.5 * (v[a] + v[b])[None])
-            keep[f1] = keep[f2] = False
-            new_f += [(a, m, c), (m, b, c), (b, m, d), (m, a, d)]
-        v = np.concatenate(new_v)
-        f = np.concatenate([f[keep], np.array(new_f, dtype=f.dtype).reshape(-1, 3)])
+            if not (used[ef[e, 0]] or used[ef[e, 1]]):
+                used[ef[e]] = True
+                chosen.append(e)
+        v, f = split_edges(v, f, edges, ef, chosen)
     return v, f
+
+
+def split_to_count(v: Points, f: np.ndarray, n_vertices: int, h: Callable[[Points], np.ndarray]) -> tuple[Points, np.ndarray]:
+    """Split the edges longest relative to ``h`` until the mesh has exactly ``n_vertices``.
+
+    Each split adds one vertex (and two faces) to a closed mesh, so any count above
+    the current one is reached exactly; splits in one sweep touch disjoint faces.
+    """
+    if n_vertices < len(v):
+        raise ValueError(f"mesh already has {len(v)} vertices, more than {n_vertices}")
+    while len(v) < n_vertices:
+        edges, ef = _edges(f)
+        ratio = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1) / h(0.5 * (v[edges[:, 0]] + v[edges[:, 1]]))
+        order = np.argsort(-ratio, kind="stable")
+        used = np.zeros(len(f), bool)
+        chosen = []
+        for e in order:
+            if len(chosen) == n_vertices - len(v):
+                break
+            if not (used[ef[e, 0]] or used[ef[e, 1]]):
+                used[ef[e]] = True
+                chosen.append(e)
+        v, f = split_edges(v, f, edges, ef, chosen)
+    return v, f
+
+
+def split_edges(v: Points, f: np.ndarray, edges: np.ndarray, ef: np.ndarray, chosen,
+                at: np.ndarray | None = None) -> tuple[Points, np.ndarray]:
+    """Split each chosen edge (their faces disjoint) into four faces, at its midpoint or at
+    ``at[k]`` (the fraction of the way from ``edges[e, 0]`` to ``edges[e, 1]``)."""
+    new_v, new_f = [v], []
+    keep = np.ones(len(f), bool)
+    n_v = len(v)
+    for k, e in enumerate(chosen):
+        t = 0.5 if at is None else float(at[k])
+        p = (1.0 - t) * v[edges[e, 0]] + t * v[edges[e, 1]]
+        f1, f2 = ef[e]
+        a, b = edges[e]
+        if not _oriented(f[f1], a, b):
+            f1, f2 = f2, f1
+        c, d = _opposite(f[f1], a, b), _opposite(f[f2], a, b)
+        m = n_v
+        n_v += 1
+        new_v.append(p[None])
+        keep[f1] = keep[f2] = False
+        new_f += [(a, m, c), (m, b, c), (b, m, d), (m, a, d)]
+    return np.concatenate(new_v), np.concatenate([f[keep], np.array(new_f, dtype=f.dtype).reshape(-1, 3)])
 
 
 def collapse_short_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray]) -> tuple[Points, np.ndarray]:

@@ -147,13 +147,10 @@ def skinning_weights(skel: Skeleton, verts: np.ndarray, faces: np.ndarray,
     return smooth_weights(chain_weights(skel, coords), faces, coords.chain), coords
 
 
-def tip_vertex_ids(skel: Skeleton, verts: np.ndarray, weights: np.ndarray) -> dict[str, int]:
-    """Per finger, the fingertip-part vertex nearest the skin end of the tip."""
+def check_tip_parts(tips: dict[str, int], weights: np.ndarray) -> None:
+    """Raise if a fingertip vertex is not skinned mostly to its finger's distal joint."""
     dominant = weights.argmax(axis=1)
-    out = {}
-    for finger in ("thumb", "index", "middle", "ring", "pinky"):
-        j3 = FINGER_JOINTS[finger][2]
-        idx = np.flatnonzero(dominant == j3)
-        d = np.linalg.norm(verts[idx] - skel.bone_end[j3], axis=1)
-        out[finger] = int(idx[np.argmin(d)])
-    return out
+    for finger, vid in tips.items():
+        if dominant[vid] != FINGER_JOINTS[finger][2]:
+            raise RuntimeError(f"fingertip vertex {vid} of the {finger} follows joint {dominant[vid]}, "
+                               f"not its distal joint {FINGER_JOINTS[finger][2]}")

@@ -29,7 +29,7 @@ from scipy.ndimage import map_coordinates
 from skimage.measure import marching_cubes
 
 from . import sdf
-from .remesh import remesh
+from .remesh import flip_edges, relax, remesh, split_to_count
 from .skeleton import FINGER_JOINTS, Skeleton
 
 #: Blend sizes (m).
@@ -243,7 +243,7 @@ def _grid_sdf(field: HandSDF, spacing: float, coarse: int = 4) -> tuple[np.ndarr
     return vals.reshape(n), lo
 
 
-def _project(field: HandSDF, v: np.ndarray, iters: int = 3) -> np.ndarray:
+def project_onto(field: HandSDF, v: np.ndarray, iters: int = 3) -> np.ndarray:
     """Newton steps onto the zero set along the gradient."""
     for _ in range(iters):
         d, g = field.value_and_gradient(v)
@@ -293,13 +293,17 @@ def _unit_rows(x: np.ndarray) -> np.ndarray:
 
 
 def extract_mesh(field: HandSDF, spacing: float = 0.001, target_faces: int = 1540,
-                 finger_scale: float = 1.6, remesh_iters: int = 12) -> trimesh.Trimesh:
+                 finger_scale: float = 1.6, remesh_iters: int = 12,
+                 n_vertices: int | None = None) -> trimesh.Trimesh:
     """Closed, outward-oriented skin mesh of ``field`` with about ``target_faces`` faces.
 
     Args:
         spacing: marching-cubes grid step (m); ~1 mm resolves the gaps between fingers.
-        target_faces: face count aimed at (MANO: 1538); the result lands within a few percent.
+        target_faces: face count aimed at; the remeshed result lands within a few percent.
         finger_scale: how much shorter the edges on the fingers are than on the palm.
+        n_vertices: if given, the relatively longest edges are then split until the mesh has
+            exactly this many vertices (MANO's 778, so tools that hard-code it accept the hand);
+            ``target_faces`` must leave the remeshed hand a little below it.
     """
     vol, lo = _grid_sdf(field, spacing)
     verts, faces, _, _ = marching_cubes(vol, level=0.0, spacing=(spacing,) * 3)
@@ -314,10 +318,17 @@ def extract_mesh(field: HandSDF, spacing: float = 0.001, target_faces: int = 154
     h0 = 0.975 * np.sqrt(np.sum(mesh.area_faces * dens**2) / (target_faces * np.sqrt(3.0) / 4.0))
     h = lambda p: h0 / density_scale(field, p, finger_scale)  # noqa: E731
     normal = lambda p: _unit_rows(field.gradient(p))  # noqa: E731
-    project = lambda p: _project(field, p)  # noqa: E731
+    project = lambda p: project_onto(field, p)  # noqa: E731
     v, f = remesh(mesh.vertices, mesh.faces, h, project, normal, iters=remesh_iters)
+    if n_vertices is not None:
+        if len(v) > n_vertices:
+            raise RuntimeError(f"remeshed hand has {len(v)} vertices, more than {n_vertices}: lower target_faces")
+        v, f = split_to_count(v, f, n_vertices, h)
+        for _ in range(3):  # even out the split neighbourhoods; topology (the count) is unchanged
+            f = flip_edges(v, f)
+            v = project(relax(v, f, normal))
     out = _clean(v, f)
-    if out is None:
+    if out is None or (n_vertices is not None and len(out.vertices) != n_vertices):
         raise RuntimeError("remeshing broke the hand mesh's manifoldness")
     if out.volume < 0:
         out.invert()
