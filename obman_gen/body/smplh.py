@@ -9,10 +9,11 @@ the embedded procedural body (:mod:`obman_gen.body.model`) is used instead.
 Pieces:
 
 - :func:`load_smplh` -> :class:`SMPLHBody` wraps ``smplx.create(..., model_type='smplh',
-  use_pca=False, flat_hand_mean=True)``. The release pkl holds chumpy objects (as MANO's
-  does); when smplx cannot unpickle it (chumpy missing or broken on numpy >= 1.24) the pkl
-  is read with :mod:`obman_gen.hand.mano_pkl`'s chumpy-free unpickler, written as a clean
-  npz into a cache folder, and that npz is handed to smplx. Missing ``hands_components*``
+  use_pca=False, flat_hand_mean=True)``. smplx unpickles a model file with no restriction
+  (and chumpy is broken on numpy >= 1.24), so it never sees the user's file: the pkl (chumpy
+  objects, as MANO's) is read with :mod:`obman_gen.hand.mano_pkl`'s restricted, chumpy-free
+  unpickler, an npz with ``allow_pickle=False``, and a clean plain-array npz written into a
+  cache folder is handed to smplx. Missing ``hands_components*``
   / ``hands_mean*`` keys (the plain SMPL+H pkl lacks them) are filled with identity / zeros
   in the cache, which is exact for ``use_pca=False, flat_hand_mean=True``.
 - :meth:`SMPLHBody.pose` poses the body with a MANO-convention right-hand pose;
@@ -40,6 +41,7 @@ The scene side (materials, the object carry, camera rejection) is :mod:`render.s
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -50,9 +52,11 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
-from ..hand.mano_pkl import _MANOUnpickler, _to_numpy
+from ..hand.mano_pkl import _to_numpy, load_model_pickle
 from ..hand.schema import JOINT_NAMES as MANO_JOINT_NAMES
 from .skeleton import BODY_PART_LABELS
+
+logger = logging.getLogger(__name__)
 
 SMPLH_URL = "https://mano.is.tue.mpg.de"
 _FINGER_JOINTS = tuple(f"{f}{k}" for f in ("index", "middle", "pinky", "ring", "thumb") for k in (1, 2, 3))
@@ -121,8 +125,7 @@ def read_smplh_pkl(path: str | os.PathLike) -> dict[str, Any]:
     """Load an SMPL+H pickle (chumpy objects allowed, chumpy not needed) into numpy arrays."""
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            raw = _MANOUnpickler(fh, encoding="latin1").load()
+        raw = load_model_pickle(path)
     except Exception as exc:
         raise SMPLHFileError(f"{path}: not a readable SMPL+H pickle ({type(exc).__name__}: {exc}); {FIX_HINT}") from exc
     if not isinstance(raw, dict):
@@ -166,12 +169,49 @@ def _default_cache_dir() -> Path:
     return Path(os.environ.get("OBMAN_GEN_CACHE", Path(tempfile.gettempdir()) / "obman_gen_cache")) / "smplh"
 
 
-def _cached_npz(pkl: Path, gender: str, cache_dir: str | os.PathLike | None) -> Path:
-    digest = hashlib.sha256(pkl.read_bytes()).hexdigest()[:16]
+def read_smplh_npz(path: str | os.PathLike) -> dict[str, Any]:
+    """The plain arrays of an SMPL+H npz, read with ``allow_pickle=False`` (an object array
+    would be unpickled with no restriction; SMPL+H needs none, so such members are skipped)."""
+    out: dict[str, Any] = {}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            for k in z.files:
+                try:
+                    out[k] = z[k]
+                except ValueError as exc:
+                    if "allow_pickle" not in str(exc):
+                        raise
+                    logger.info("%s: skipping %r (an object array; it would need unpickling)", path, k)
+    except Exception as exc:
+        raise SMPLHFileError(f"{path}: not a readable SMPL+H npz ({type(exc).__name__}: {exc}); {FIX_HINT}") from exc
+    return out
+
+
+def _is_plain_npz(path: Path) -> bool:
+    """True when every member loads without pickle (smplx opens the npz with ``allow_pickle=True``)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            for k in z.files:
+                z[k]  # loading every member is the check
+        return True
+    except Exception:
+        return False
+
+
+def _cached_npz(model_file: Path, gender: str, cache_dir: str | os.PathLike | None) -> Path:
+    """A clean npz copy of ``model_file`` (pkl or npz) for smplx, keyed by the file's content.
+
+    smplx never sees a user's file: it would unpickle a pkl (or an npz's object arrays) with no
+    restriction. The copy holds only plain arrays; one found in the cache is re-checked (the
+    default cache is in the shared temp dir) and rewritten unless it is plain.
+    """
+    digest = hashlib.sha256(model_file.read_bytes()).hexdigest()[:16]
     # smplx infers the model type from the name's prefix before '_'.
     out = Path(cache_dir or _default_cache_dir()) / f"SMPLH_{gender.upper()}_{digest}.npz"
-    if not out.is_file():
-        clean_smplh_npz(read_smplh_pkl(pkl), out, source=str(pkl))
+    if not (out.is_file() and _is_plain_npz(out)):
+        is_pkl = model_file.suffix.lower() == ".pkl"
+        data = read_smplh_pkl(model_file) if is_pkl else read_smplh_npz(model_file)
+        clean_smplh_npz(data, out, source=str(model_file))
     return out
 
 
@@ -203,7 +243,7 @@ def load_smplh(model_dir: str | os.PathLike, gender: str = "neutral", num_pca_co
         model_dir: folder holding ``smplh/SMPLH_<GENDER>.{pkl,npz}`` (see :func:`find_smplh_file`),
             or the model file.
         num_pca_comps: kept for smplx's hand-PCA buffers (``None`` = 45); poses are never PCA here.
-        cache_dir: where a chumpy pkl's clean npz copy goes (default ``$OBMAN_GEN_CACHE/smplh``
+        cache_dir: where the model file's clean npz copy goes (default ``$OBMAN_GEN_CACHE/smplh``
             or the temp dir).
 
     Raises:
@@ -211,37 +251,14 @@ def load_smplh(model_dir: str | os.PathLike, gender: str = "neutral", num_pca_co
     """
     path = find_smplh_file(model_dir, gender)
     ncomp = 45 if num_pca_comps is None else int(num_pca_comps)
-    ext = "npz" if path.suffix.lower() == ".npz" else "pkl"
-    source = path
+    source = _cached_npz(path, gender, cache_dir)
     try:
-        if path.name.lower().startswith("smplh_"):
-            model = _smplx_create(path, gender, ext, ncomp)
-        else:  # e.g. AMASS's <gender>/model.npz: smplx infers the type from the file name
-            model = _smplx_create(_cached_copy(path, gender, cache_dir), gender, "npz", ncomp)
-    except Exception as first:
-        if ext != "pkl":
-            raise SMPLHFileError(f"{path}: smplx could not load this SMPL+H model "
-                                 f"({type(first).__name__}: {first}); {FIX_HINT}") from first
-        try:  # chumpy objects (or missing hand PCA keys): go through a clean npz copy
-            source = _cached_npz(path, gender, cache_dir)
-            model = _smplx_create(source, gender, "npz", ncomp)
-        except SMPLHFileError:
-            raise
-        except Exception as exc:
-            raise SMPLHFileError(f"{path}: smplx could not load this SMPL+H model ({type(first).__name__}: "
-                                 f"{first}); the chumpy-free fallback failed too ({type(exc).__name__}: {exc}); "
-                                 f"{FIX_HINT}") from exc
+        model = _smplx_create(source, gender, "npz", ncomp)
+    except Exception as exc:
+        raise SMPLHFileError(f"{path}: smplx could not load this SMPL+H model "
+                             f"({type(exc).__name__}: {exc}); {FIX_HINT}") from exc
     _fix_vertex_joint_selector(model)
     return SMPLHBody(model=model, path=path, loaded_from=Path(source), gender=gender)
-
-
-def _cached_copy(npz: Path, gender: str, cache_dir) -> Path:
-    data = dict(np.load(npz, allow_pickle=True))
-    digest = hashlib.sha256(npz.read_bytes()).hexdigest()[:16]
-    out = Path(cache_dir or _default_cache_dir()) / f"SMPLH_{gender.upper()}_{digest}.npz"
-    if not out.is_file():
-        clean_smplh_npz(data, out, source=str(npz))
-    return out
 
 
 # ----------------------------------------------------------------------------- pose transfer

@@ -9,7 +9,6 @@ being copied page by page through Python reference counts.
 from __future__ import annotations
 
 import os
-import pickle
 import re
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ import numpy as np
 
 from obman_gen.data.errors import ObManSampleError
 from obman_gen.dataset.meta import REQUIRED_META_KEYS
+from obman_gen.safe_pickle import safe_load
 
 _META_NAME = re.compile(r"^(\d+)\.pkl$")
 
@@ -57,10 +57,9 @@ def list_file_ids(folder: str | os.PathLike, ext: str) -> np.ndarray:
 
 
 def read_meta_file(path: str | os.PathLike, index: int) -> dict[str, Any]:
-    """Unpickle one meta file; ``encoding='latin1'`` reads Python 2 pickles (byte strings, numpy arrays)."""
+    """Unpickle one meta file (restricted: numpy and containers only; ``latin1`` reads Python 2 pickles)."""
     try:
-        with open(path, "rb") as fh:
-            meta = pickle.load(fh, encoding="latin1")
+        meta = safe_load(path)
     except FileNotFoundError:
         raise ObManSampleError.at(index, path, "meta file missing") from None
     except Exception as exc:  # pickle raises many types on corrupt data

@@ -7,7 +7,6 @@ All in normalised model units; ``affine_transform`` maps them into the camera fr
 """
 from __future__ import annotations
 
-import pickle
 import zlib
 from collections import OrderedDict
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from obman_gen.data.errors import ObManSampleError
+from obman_gen.safe_pickle import safe_load
 
 
 def model_dir(objects_root: Path, class_id: str, sample_id: str) -> Path:
@@ -97,8 +97,7 @@ class ObjectStore:
             raise ObManSampleError.at(index, pkl, f"object model missing (neither {pkl.name} nor {obj.name})")
         try:
             if path is pkl:
-                with open(pkl, "rb") as fh:
-                    data = pickle.load(fh, encoding="latin1")
+                data = safe_load(pkl)
                 v = np.asarray(data["vertices"], dtype=np.float32).reshape(-1, 3)
                 f = np.asarray(data["faces"], dtype=np.int64).reshape(-1, 3)  # int64: upstream's int16 overflows
             else:
@@ -119,8 +118,7 @@ class ObjectStore:
         path = model_dir(self.root, class_id, sample_id) / "surface_points.pkl"
         if path.is_file():
             try:
-                with open(path, "rb") as fh:
-                    pts = np.asarray(pickle.load(fh, encoding="latin1"), dtype=np.float32).reshape(-1, 3)
+                pts = np.asarray(safe_load(path), dtype=np.float32).reshape(-1, 3)
             except Exception as exc:
                 raise ObManSampleError.at(index, path, f"unreadable surface points ({type(exc).__name__}: {exc})") from exc
             if len(pts) == 0:

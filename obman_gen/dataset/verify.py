@@ -20,6 +20,7 @@ from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.layout import SPLITS, sample_paths
 from obman_gen.dataset.meta import REQUIRED_META_KEYS
 from obman_gen.dataset.writer import read_meta
+from obman_gen.safe_pickle import safe_load
 
 ALLOWED_LABELS = set(range(0, 25)) | {100}
 HAND_LABELS = {21, 22, 23, 24}
@@ -50,8 +51,8 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         return probs
     try:
         meta = read_meta(p["meta"])
-    except Exception as exc:
-        return [f"{where}: meta unreadable ({exc})"]
+    except Exception as exc:  # a crafted meta is refused by the restricted unpickler: nothing from it runs
+        return [f"{where}: meta unreadable ({type(exc).__name__}: {exc})"]
     missing = [k for k in REQUIRED_META_KEYS if k not in meta]
     if missing:
         probs.append(f"{where}: meta lacks {missing}")
@@ -112,10 +113,10 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         probs.append(f"{where}: object model {obj_pkl} missing")
         return probs
     # The object model, moved by affine_transform, must project onto the object's pixels in O.
-    with open(obj_pkl, "rb") as fh:
-        import pickle
-
-        v = pickle.load(fh, encoding="latin1")["vertices"].astype(np.float64)
+    try:
+        v = np.asarray(safe_load(obj_pkl)["vertices"], dtype=np.float64).reshape(-1, 3)
+    except Exception as exc:  # a crafted file is refused here (UnsafePickleError), before anything uses it
+        return probs + [f"{where}: object model unreadable ({type(exc).__name__}: {exc})"]
     A = np.asarray(meta["affine_transform"], np.float64)
     cam = (v @ A[:3, :3].T + A[:3, 3]) * np.array([1.0, -1.0, -1.0])
     pix = cam @ K.T
@@ -127,6 +128,19 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     if on < 0.95:
         probs.append(f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
                      f"the object's pixels")
+    return probs
+
+
+def _check_hand_model_files(folder: Path) -> list[str]:
+    """Every hand model file a consumer would load (restricted unpickler, MANO schema)."""
+    from obman_gen.hand.mano_pkl import read_mano_pkl
+
+    probs = []
+    for pkl in sorted(folder.glob("*.pkl")) if folder.is_dir() else []:
+        try:
+            read_mano_pkl(pkl)
+        except Exception as exc:
+            probs.append(str(exc))  # names the file
     return probs
 
 
@@ -150,6 +164,7 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
     min_hand, min_ratio = _thresholds(root)
     if not (root / "hand_model").is_dir():
         rep.problems.append(f"{root}: hand_model/ missing")
+    rep.problems += _check_hand_model_files(root / "hand_model")
     for split in SPLITS:
         meta_dir = root / split / "meta"
         if not meta_dir.is_dir():

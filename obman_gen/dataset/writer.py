@@ -7,7 +7,6 @@ killed writer leaves nothing a reader would take for a finished sample.
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ from obman_gen.atomic import atomic_path, write_pickle
 from obman_gen.dataset.depth8 import encode_depth8
 from obman_gen.dataset.layout import object_dir, sample_paths
 from obman_gen.objects.mesh_io import write_obj
+from obman_gen.safe_pickle import safe_load
 from obman_gen.scene import VIEWS
 
 META_PROTOCOL = 2  # readable by Python 2 era ObMan tools
@@ -101,5 +101,5 @@ def write_object_model(root: str | os.PathLike, class_id: str, sample_id: str, v
 
 
 def read_meta(path: str | os.PathLike) -> dict[str, Any]:
-    with open(path, "rb") as fh:
-        return pickle.load(fh, encoding="latin1")
+    """Unpickle a meta file through the restricted unpickler (a crafted one raises UnsafePickleError)."""
+    return safe_load(path)

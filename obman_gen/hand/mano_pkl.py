@@ -3,13 +3,13 @@
 The real release pickles some arrays as chumpy objects (``shapedirs`` is a
 ``chumpy.reordering.Select``) and the joint regressor as an old-style
 ``scipy.sparse.csc.csc_matrix``. chumpy does not import on numpy >= 1.24, so the
-unpickler below maps every ``chumpy*`` class to a stub that only records its
-pickled state, then turns the stubs into numpy arrays.
+restricted unpickler (:mod:`obman_gen.safe_pickle`) is given :func:`model_classes`, which
+maps every ``chumpy*`` class to a stub that only records its pickled state (later turned
+into numpy arrays) and old sparse paths to scipy's classes; every other class is refused.
 """
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +17,7 @@ import numpy as np
 import scipy.sparse
 
 from obman_gen.atomic import write_pickle
+from obman_gen.safe_pickle import safe_load
 from obman_gen.hand.schema import N_JOINTS, REQUIRED_KEYS
 
 
@@ -50,15 +51,24 @@ def _stub_class(module: str, name: str) -> type:
 _SPARSE = {name: getattr(scipy.sparse, name) for name in ("csc_matrix", "csr_matrix", "coo_matrix")}
 
 
-class _MANOUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str) -> Any:
-        if module == "chumpy" or module.startswith("chumpy."):
-            return _stub_class(module, name)
-        if module.startswith("scipy.sparse") and name in _SPARSE:
-            return _SPARSE[name]
-        if module.startswith("numpy._core"):  # pickles written under numpy 2
-            module = "numpy.core" + module[len("numpy._core"):]
-        return super().find_class(module, name)
+def model_classes(module: str, name: str) -> Any:
+    """The classes a model pickle (MANO, SMPL+H) may name beyond numpy and containers:
+    chumpy classes (as stubs; chumpy itself is never imported) and scipy's sparse matrices
+    under any of their module spellings. Anything else: None (refused)."""
+    if module == "chumpy" or module.startswith("chumpy."):
+        return _stub_class(module, name)
+    if (module == "scipy.sparse" or module.startswith("scipy.sparse.")) and name in _SPARSE:
+        return _SPARSE[name]
+    return None
+
+
+def load_model_pickle(path: str | os.PathLike) -> Any:
+    """Unpickle a MANO / SMPL+H model file through the restricted unpickler (chumpy objects as stubs).
+
+    Raises:
+        UnsafePickleError: naming the file and the refused class (a crafted file).
+    """
+    return safe_load(path, extra_allowed=model_classes, encoding="latin1")
 
 
 def _to_numpy(obj: Any, where: str) -> Any:
@@ -100,8 +110,7 @@ def read_mano_pkl(path: str | os.PathLike) -> dict[str, Any]:
             f"or leave it empty to use the embedded hand."
         )
     try:
-        with open(path, "rb") as fh:
-            raw = _MANOUnpickler(fh, encoding="latin1").load()
+        raw = load_model_pickle(path)
     except Exception as exc:  # pickle raises many types; name the file in every case
         raise MANOFileError(f"{path}: not a readable MANO pickle ({type(exc).__name__}: {exc})") from exc
     if not isinstance(raw, dict):

@@ -21,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -189,6 +190,34 @@ def initial_statistics(dataset: Dataset, hand_model: HandModel, n: int = 64, see
 # ---------------------------------------------------------------------------
 # Checkpoints and curves
 
+def _plain(obj: Any) -> Any:
+    """``obj`` as tensors, numbers, strings, None and lists/tuples/dicts of them: what
+    ``torch.load(weights_only=True)`` reads (numpy values and paths would need full unpickling)."""
+    if obj is None or isinstance(obj, (bool, int, float, str, torch.Tensor)):
+        return obj
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    if isinstance(obj, Mapping):
+        return {_plain(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_plain(v) for v in obj)
+    raise TypeError(f"checkpoint value of type {type(obj).__name__} would not load with weights_only=True")
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Load a checkpoint with ``torch.load(weights_only=True)``: tensors and plain values only,
+    so a crafted checkpoint cannot run code. Raises ValueError naming the file and what was refused."""
+    try:
+        return torch.load(os.fspath(path), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:  # torch's message names the refused global
+        raise ValueError(f"{path}: refused to load this checkpoint (not tensors and plain values; "
+                         f"it may have been crafted to run code): {exc}") from exc
+
+
 def _atomic_torch_save(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -209,8 +238,7 @@ def hand_model_record(m: HandModel) -> dict[str, str]:
 def load_checkpoint_model(checkpoint, dataset_root=None, hand_model: HandModel | None = None,
                           device="cpu") -> tuple[HandObjectNet, dict[str, Any]]:
     """Rebuild the network of a checkpoint (path or loaded dict); returns (model in eval mode, checkpoint)."""
-    ckpt = checkpoint if isinstance(checkpoint, Mapping) else torch.load(checkpoint, map_location="cpu",
-                                                                          weights_only=False)
+    ckpt = checkpoint if isinstance(checkpoint, Mapping) else read_checkpoint(checkpoint)
     rec = ckpt["hand_model"]
     if hand_model is None:
         p = Path(rec["path"])
@@ -336,7 +364,7 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
     log = print if verbose else (lambda *a, **k: None)
     torch.manual_seed(seed)
 
-    ckpt = torch.load(last, map_location="cpu", weights_only=False) if resume and last.is_file() else None
+    ckpt = read_checkpoint(last) if resume and last.is_file() else None
     if hand_model is None:
         if ckpt is not None and Path(ckpt["hand_model"]["path"]).is_file():
             r = ckpt["hand_model"]
@@ -438,11 +466,13 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
                                  collate_fn=collate)
             entry["val"] = validate(model, criterion, vloader, side, image_size, device, max_val_batches)
         history["epochs"].append(entry)
-        state = {"version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model": model.state_dict(),
-                 "optimizer": optimizer.state_dict(), "model_config": model.config,
-                 "hand_model": hand_model_record(hand_model), "contact_zones": zones,
-                 "contact_zones_source": zones_src, "train_stats": stats, "history": history,
-                 "run_config": run_config, "torch_rng": torch.get_rng_state()}
+        # State dicts as torch makes them; everything else plain, so weights_only=True loads it.
+        state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                 **_plain({"version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model_config": model.config,
+                           "hand_model": hand_model_record(hand_model), "contact_zones": zones,
+                           "contact_zones_source": zones_src, "train_stats": stats, "history": history,
+                           "run_config": run_config}),
+                 "torch_rng": torch.get_rng_state()}
         _atomic_torch_save({k: v for k, v in state.items() if k != "optimizer"}, ckpt_dir / f"epoch_{epoch + 1:04d}.pt")
         _atomic_torch_save(state, last)  # the only one with the optimiser state (resume)
         _write_json(out_dir / "loss_curves.json", history)
