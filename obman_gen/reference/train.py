@@ -22,6 +22,7 @@ import json
 import math
 import os
 import pickle
+import re
 import sys
 import time
 from pathlib import Path
@@ -193,10 +194,10 @@ def initial_statistics(dataset: Dataset, hand_model: HandModel, n: int = 64, see
 def _plain(obj: Any) -> Any:
     """``obj`` as tensors, numbers, strings, None and lists/tuples/dicts of them: what
     ``torch.load(weights_only=True)`` reads (numpy values and paths would need full unpickling)."""
+    if isinstance(obj, np.generic):  # before float: np.float64 is a float subclass, pickled as numpy
+        return obj.item()
     if obj is None or isinstance(obj, (bool, int, float, str, torch.Tensor)):
         return obj
-    if isinstance(obj, np.generic):
-        return obj.item()
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, os.PathLike):
@@ -210,12 +211,31 @@ def _plain(obj: Any) -> Any:
 
 def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     """Load a checkpoint with ``torch.load(weights_only=True)``: tensors and plain values only,
-    so a crafted checkpoint cannot run code. Raises ValueError naming the file and what was refused."""
+    so a crafted checkpoint cannot run code.
+
+    Raises:
+        ValueError: naming the file and the refused global (torch's own message suggests
+            ``weights_only=False``, which is what must not be done with a file from elsewhere).
+    """
     try:
         return torch.load(os.fspath(path), map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as exc:  # torch's message names the refused global
-        raise ValueError(f"{path}: refused to load this checkpoint (not tensors and plain values; "
-                         f"it may have been crafted to run code): {exc}") from exc
+    except pickle.UnpicklingError as exc:
+        m = re.search(r"GLOBAL (\S+)", str(exc))
+        if m is None:
+            raise ValueError(f"{path}: not a readable checkpoint ({str(exc).strip().splitlines()[-1]})") from exc
+        raise ValueError(f"{path}: refused to load {m.group(1)} from this checkpoint: checkpoints hold only "
+                         f"tensors and plain values, so the file may have been crafted to run code (nothing "
+                         f"from it ran)") from exc
+
+
+def checkpoint_state(model: HandObjectNet, optimizer: torch.optim.Optimizer, epoch: int, hand_model: HandModel,
+                     **plain: Any) -> dict[str, Any]:
+    """A checkpoint: the state dicts as torch makes them, ``plain`` entries (history, config, ...)
+    converted to plain values, so :func:`read_checkpoint` (``weights_only=True``) loads it."""
+    return {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            **_plain({"version": CHECKPOINT_VERSION, "epoch": epoch, "model_config": model.config,
+                      "hand_model": hand_model_record(hand_model), **plain}),
+            "torch_rng": torch.get_rng_state()}
 
 
 def _atomic_torch_save(obj: Any, path: Path) -> None:
@@ -466,13 +486,9 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
                                  collate_fn=collate)
             entry["val"] = validate(model, criterion, vloader, side, image_size, device, max_val_batches)
         history["epochs"].append(entry)
-        # State dicts as torch makes them; everything else plain, so weights_only=True loads it.
-        state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                 **_plain({"version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model_config": model.config,
-                           "hand_model": hand_model_record(hand_model), "contact_zones": zones,
-                           "contact_zones_source": zones_src, "train_stats": stats, "history": history,
-                           "run_config": run_config}),
-                 "torch_rng": torch.get_rng_state()}
+        state = checkpoint_state(model, optimizer, epoch + 1, hand_model, contact_zones=zones,
+                                 contact_zones_source=zones_src, train_stats=stats, history=history,
+                                 run_config=run_config)
         _atomic_torch_save({k: v for k, v in state.items() if k != "optimizer"}, ckpt_dir / f"epoch_{epoch + 1:04d}.pt")
         _atomic_torch_save(state, last)  # the only one with the optimiser state (resume)
         _write_json(out_dir / "loss_curves.json", history)
