@@ -24,8 +24,8 @@ import numpy as np
 Resolver = Callable[[str, str], Any]
 ExtraAllowed = Union[Mapping[str, Any], Resolver, None]
 
-# numpy 2 writes ``numpy._core``; numpy 1.x reads only ``numpy.core`` (and vice versa, numpy 2
-# keeps ``numpy.core`` as an alias), so both spellings resolve to the installed functions.
+# Pickles written under numpy 2 name ``numpy._core``, under numpy 1.x ``numpy.core``: both
+# spellings resolve to the installed functions.
 try:  # numpy >= 2 (numpy.core warns there)
     from numpy._core import multiarray as _np_multiarray, numeric as _np_numeric
 except ImportError:  # numpy 1.x
@@ -39,7 +39,7 @@ for _core in ("numpy.core", "numpy._core"):
     _NUMPY[f"{_core}.multiarray.scalar"] = _np_multiarray.scalar
     _NUMPY[f"{_core}.numeric._frombuffer"] = _np_numeric._frombuffer  # protocol-5 arrays
 
-# Containers that older protocols pickle by reference (dict/list/tuple have opcodes).
+# Builtin types that protocols < 5 pickle by reference (dict, list, tuple, str... have opcodes).
 # Python 2 (and Python 3 at protocol < 3) spells the module ``__builtin__``.
 _BUILTINS = {name: getattr(builtins, name) for name in ("set", "frozenset", "bytearray", "complex")}
 _ALLOWED: dict[str, Any] = {**_NUMPY}
@@ -55,9 +55,9 @@ class UnsafePickleError(pickle.UnpicklingError):
     def __init__(self, source: str, refused: str, detail: str = ""):
         self.source, self.refused = source, refused
         super().__init__(
-            f"{source}: refused to load {refused} from this pickle{detail}: this file format holds only "
-            f"numpy arrays and plain containers, so the file may have been crafted to run code (nothing "
-            f"from it ran); get it again from a source you trust"
+            f"{source}: refused to load {refused} from this pickle{detail}: not something this file format "
+            f"holds (numpy arrays, plain containers), so the file may have been crafted to run code; nothing "
+            f"from it ran. Get the file again from a source you trust"
         )
 
 

@@ -17,8 +17,8 @@ import numpy as np
 import scipy.sparse
 
 from obman_gen.atomic import write_pickle
-from obman_gen.safe_pickle import safe_load
 from obman_gen.hand.schema import N_JOINTS, REQUIRED_KEYS
+from obman_gen.safe_pickle import safe_load
 
 
 class MANOFileError(ValueError):
