@@ -21,6 +21,8 @@ import argparse
 import json
 import math
 import os
+import pickle
+import re
 import sys
 import time
 from pathlib import Path
@@ -189,6 +191,53 @@ def initial_statistics(dataset: Dataset, hand_model: HandModel, n: int = 64, see
 # ---------------------------------------------------------------------------
 # Checkpoints and curves
 
+def _plain(obj: Any) -> Any:
+    """``obj`` as tensors, numbers, strings, None and lists/tuples/dicts of them: what
+    ``torch.load(weights_only=True)`` reads (numpy values and paths would need full unpickling)."""
+    if isinstance(obj, np.generic):  # before float: np.float64 is a float subclass, pickled as numpy
+        return obj.item()
+    if obj is None or isinstance(obj, (bool, int, float, str, torch.Tensor)):
+        return obj
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    if isinstance(obj, Mapping):
+        return {_plain(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_plain(v) for v in obj)
+    raise TypeError(f"checkpoint value of type {type(obj).__name__} would not load with weights_only=True")
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
+    """Load a checkpoint with ``torch.load(weights_only=True)``: tensors and plain values only,
+    so a crafted checkpoint cannot run code.
+
+    Raises:
+        ValueError: naming the file and the refused global (torch's own message suggests
+            ``weights_only=False``, which is what must not be done with a file from elsewhere).
+    """
+    try:
+        return torch.load(os.fspath(path), map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        m = re.search(r"GLOBAL (\S+)", str(exc))
+        if m is None:
+            raise ValueError(f"{path}: not a readable checkpoint ({str(exc).strip().splitlines()[-1]})") from exc
+        raise ValueError(f"{path}: refused to load {m.group(1)} from this checkpoint: checkpoints hold only "
+                         f"tensors and plain values, so the file may have been crafted to run code (nothing "
+                         f"from it ran)") from exc
+
+
+def checkpoint_state(model: HandObjectNet, optimizer: torch.optim.Optimizer, epoch: int, hand_model: HandModel,
+                     **plain: Any) -> dict[str, Any]:
+    """A checkpoint: the state dicts as torch makes them, ``plain`` entries (history, config, ...)
+    converted to plain values, so :func:`read_checkpoint` (``weights_only=True``) loads it."""
+    return {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+            **_plain({"version": CHECKPOINT_VERSION, "epoch": epoch, "model_config": model.config,
+                      "hand_model": hand_model_record(hand_model), **plain}),
+            "torch_rng": torch.get_rng_state()}
+
+
 def _atomic_torch_save(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -209,8 +258,7 @@ def hand_model_record(m: HandModel) -> dict[str, str]:
 def load_checkpoint_model(checkpoint, dataset_root=None, hand_model: HandModel | None = None,
                           device="cpu") -> tuple[HandObjectNet, dict[str, Any]]:
     """Rebuild the network of a checkpoint (path or loaded dict); returns (model in eval mode, checkpoint)."""
-    ckpt = checkpoint if isinstance(checkpoint, Mapping) else torch.load(checkpoint, map_location="cpu",
-                                                                          weights_only=False)
+    ckpt = checkpoint if isinstance(checkpoint, Mapping) else read_checkpoint(checkpoint)
     rec = ckpt["hand_model"]
     if hand_model is None:
         p = Path(rec["path"])
@@ -336,7 +384,7 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
     log = print if verbose else (lambda *a, **k: None)
     torch.manual_seed(seed)
 
-    ckpt = torch.load(last, map_location="cpu", weights_only=False) if resume and last.is_file() else None
+    ckpt = read_checkpoint(last) if resume and last.is_file() else None
     if hand_model is None:
         if ckpt is not None and Path(ckpt["hand_model"]["path"]).is_file():
             r = ckpt["hand_model"]
@@ -438,11 +486,9 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
                                  collate_fn=collate)
             entry["val"] = validate(model, criterion, vloader, side, image_size, device, max_val_batches)
         history["epochs"].append(entry)
-        state = {"version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model": model.state_dict(),
-                 "optimizer": optimizer.state_dict(), "model_config": model.config,
-                 "hand_model": hand_model_record(hand_model), "contact_zones": zones,
-                 "contact_zones_source": zones_src, "train_stats": stats, "history": history,
-                 "run_config": run_config, "torch_rng": torch.get_rng_state()}
+        state = checkpoint_state(model, optimizer, epoch + 1, hand_model, contact_zones=zones,
+                                 contact_zones_source=zones_src, train_stats=stats, history=history,
+                                 run_config=run_config)
         _atomic_torch_save({k: v for k, v in state.items() if k != "optimizer"}, ckpt_dir / f"epoch_{epoch + 1:04d}.pt")
         _atomic_torch_save(state, last)  # the only one with the optimiser state (resume)
         _write_json(out_dir / "loss_curves.json", history)
