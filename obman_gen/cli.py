@@ -7,11 +7,15 @@ Commands: config, hand, assets, sheets, demo.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 from pathlib import Path
 
-from obman_gen.config import Config, ConfigError, config_toml, load_config, write_resolved_config
+from obman_gen.config import Config, config_toml, load_config, write_resolved_config
+from obman_gen.errors import UserError
+
+log = logging.getLogger(__name__)
 
 
 def _hand(cfg: Config, side: str | None = None):
@@ -265,14 +269,26 @@ COMMANDS = {
 }
 
 
+def _config_arguments(p: argparse.ArgumentParser, suffix: str = "") -> None:
+    """--config and --set, on the main parser and (``suffix``: their own destinations, merged in
+    :func:`parse_args`) on each command, so they may come before or after the command name."""
+    p.add_argument("--config", dest="config" + suffix, default=None,
+                   help="TOML configuration file (every key optional)")
+    p.add_argument("--set", dest="overrides" + suffix, action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config value, e.g. --set seed=3 --set paths.mano_dir=/data/mano "
+                        "--set objects.split_fractions=0.7,0.15,0.15")
+
+
+_SUB = "_after_command"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="obman-gen", description="Synthetic hand-object datasets in the style of ObMan.")
-    p.add_argument("--config", help="TOML configuration file (every key optional)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a config value, e.g. --set seed=3 --set paths.mano_dir=/data/mano")
+    _config_arguments(p)
     sub = p.add_subparsers(dest="command", required=True)
     for name, (_, help_text) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_text)
+        _config_arguments(sp, _SUB)
         if name in ("hand", "sheets", "demo", "contact-zones"):
             sp.add_argument("--out", help="output folder (default from the config)")
         if name == "render":
@@ -321,14 +337,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line, with --config/--set given after the command merged into ``config`` and
+    ``overrides`` (in command-line order; a --config after the command wins)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    late_config, late = getattr(args, "config" + _SUB), getattr(args, "overrides" + _SUB)
+    delattr(args, "config" + _SUB)
+    delattr(args, "overrides" + _SUB)
+    if late_config and args.config and late_config != args.config:
+        parser.error(f"--config given twice ({args.config}, {late_config})")
+    args.config = late_config or args.config
+    args.overrides = list(args.overrides) + list(late)
+    return args
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command. A user error (a bad setting, a missing or damaged input file: any
+    :class:`~obman_gen.errors.UserError`) is one line on stderr and exit status 2; anything
+    else is a bug and keeps its traceback."""
+    args = parse_args(argv)
     try:
         cfg = load_config(args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"obman-gen: {exc}", file=sys.stderr)
+        return COMMANDS[args.command][0](cfg, args)
+    except UserError as exc:
+        log.debug("user error", exc_info=True)  # the traceback, for whoever enables debug logging
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    return COMMANDS[args.command][0](cfg, args)
 
 
 if __name__ == "__main__":

@@ -3,27 +3,38 @@
 Every asset path is optional: empty means "use the embedded default". Relative
 paths are relative to the working directory. Each output directory receives the
 resolved configuration (``config.resolved.toml``) so a run can be reproduced.
+
+Each key's type and allowed range is declared once, below (pydantic, strict types, unknown
+keys forbidden); a bad value is a :class:`ConfigError` at load, naming the source, the key,
+the value and what is allowed, before any stage writes anything.
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 import tomllib
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args, get_origin
 
 import tomli_w
+from annotated_types import Ge, Gt, Le, Lt
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 
+from obman_gen.errors import UserError
 from obman_gen.objects.categories import CATEGORIES, DEFAULT_CATEGORIES
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A configuration file or override is invalid; the message names the key and the source."""
 
 
-@dataclass
-class PathsConfig:
+class _Section(BaseModel):
+    # strict: no silent "5" -> 5 or 1 -> True; assignment is not re-validated (code sets
+    # derived values, e.g. the demo's render counts, after the user's config was checked).
+    model_config = ConfigDict(strict=True, extra="forbid")
+
+
+class PathsConfig(_Section):
     """Asset and output locations. Empty asset paths select the embedded defaults."""
 
     mano_dir: str = ""  # folder with MANO_RIGHT.pkl / MANO_LEFT.pkl (real MANO release)
@@ -41,149 +52,254 @@ class PathsConfig:
     cache_dir: str = ""  # embedded-hand cache (default: $OBMAN_GEN_CACHE or ~/.cache/obman-gen)
 
 
-@dataclass
-class HandConfig:
-    side: str = "right"  # 'right' | 'left'
+class HandConfig(_Section):
+    side: Literal["right", "left"] = "right"
 
 
-@dataclass
-class ObjectsConfig:
-    categories: list[str] = field(default_factory=lambda: list(DEFAULT_CATEGORIES))
-    per_category: int = 25  # procedural instances per category
+class ObjectsConfig(_Section):
+    categories: list[str] = Field(default_factory=lambda: list(DEFAULT_CATEGORIES), min_length=1)
+    per_category: int = Field(25, ge=0)  # procedural instances per category (0: ShapeNet only)
     include_mug: bool = False
-    max_per_category: int = 0  # cap on ShapeNet models per category; 0 = all
-    split_fractions: list[float] = field(default_factory=lambda: [0.7, 0.15, 0.15])  # train, val, test
+    max_per_category: int = Field(0, ge=0)  # cap on ShapeNet models per category; 0 = all
+    split_fractions: list[float] = Field(default_factory=lambda: [0.7, 0.15, 0.15])  # train, val, test
+
+    @field_validator("categories")
+    @classmethod
+    def _known_categories(cls, v: list[str]) -> list[str]:
+        unknown = [c for c in v if c not in CATEGORIES]
+        if unknown:
+            raise PydanticCustomError("category", f"has unknown categories {unknown}; valid: {sorted(CATEGORIES)}")
+        return v
+
+    @field_validator("split_fractions")
+    @classmethod
+    def _fractions(cls, v: list[float]) -> list[float]:
+        if len(v) != 3 or any(f < 0 for f in v) or abs(sum(v) - 1.0) > 1e-6:
+            raise PydanticCustomError("fractions", "must be 3 non-negative numbers (train, val, test) summing to 1")
+        return v
 
 
-@dataclass
-class GraspsConfig:
-    jobs: int = 1  # worker processes (one object per task)
-    n_chains: int = 24  # annealing chains run in lock-step
-    n_steps: int = 250  # annealing steps per chain
-    mu: float = 0.5  # friction coefficient for the grasp wrench space
-    keep: int = 2  # grasps kept per object (ObMan: 2)
-    max_penetration_mm: float = 2.0
+class GraspsConfig(_Section):
+    jobs: int = Field(1, ge=1)  # worker processes (one object per task)
+    n_chains: int = Field(24, ge=1)  # annealing chains run in lock-step
+    n_steps: int = Field(250, ge=1)  # annealing steps per chain
+    mu: float = Field(0.5, gt=0)  # friction coefficient for the grasp wrench space
+    keep: int = Field(2, ge=1)  # grasps kept per object (ObMan: 2)
+    max_penetration_mm: float = Field(2.0, ge=0)
     simulate: bool = True  # pybullet displacement of kept grasps
 
 
 RENDER_DEVICES = ("CPU", "CUDA", "OPTIX", "HIP", "ONEAPI", "METAL", "AUTO")
 
 
-@dataclass
-class RenderConfig:
-    n_train: int = 200  # samples per split (ObMan: 141K / 6K / 6K)
-    n_val: int = 20
-    n_test: int = 20
-    shard_size: int = 20  # samples per shard (one `make render SHARD=n` job)
-    width: int = 256
-    height: int = 256
-    cycles_samples: int = 8
+class RenderConfig(_Section):
+    n_train: int = Field(200, ge=0)  # samples per split (ObMan: 141K / 6K / 6K)
+    n_val: int = Field(20, ge=0)
+    n_test: int = Field(20, ge=0)
+    shard_size: int = Field(20, ge=1)  # samples per shard (one `make render SHARD=n` job)
+    width: int = Field(256, ge=1)
+    height: int = Field(256, ge=1)
+    cycles_samples: int = Field(8, ge=1)
     denoise: bool = True  # OpenImageDenoise, fast prefilter
     device: str = "CPU"  # CPU | CUDA | OPTIX | HIP | ONEAPI | METAL | AUTO (the best GPU found, else CPU)
-    threads: int = 0  # Cycles threads (0 = all cores)
-    jpeg_quality: int = 95
+    threads: int = Field(0, ge=0)  # Cycles threads (0 = all cores)
+    jpeg_quality: int = Field(95, ge=1, le=100)
     body: bool = True  # render the body holding the hand (False: hand + object alone)
-    smplh_gender: str = "auto"  # SMPL+H file: auto (each gender found, drawn per sample) | female | male | neutral
-    texture_size: int = 256  # skin and object textures (texels per side); a hand spans ~100 px
-    z_min: float = 0.5  # hand-root depth range (m)
-    z_max: float = 0.8
-    min_hand_pixels: int = 100  # visibility filter (ObMan's thresholds)
-    min_obj_pixels: int = 100
-    min_obj_visibility: float = 0.4  # share of the object's O-pixels still visible in HO
-    max_attempts: int = 50  # resampling attempts per sample index before the shard reports it
-    recycle_every: int = 200  # a worker process renders this many samples, then is replaced (0 = never)
+    # SMPL+H file: auto (each gender found, drawn per sample) | female | male | neutral
+    smplh_gender: Literal["auto", "female", "male", "neutral"] = "auto"
+    texture_size: int = Field(256, ge=1)  # skin and object textures (texels per side); a hand spans ~100 px
+    z_min: float = Field(0.5, gt=0)  # hand-root depth range (m)
+    z_max: float = Field(0.8, gt=0)
+    min_hand_pixels: int = Field(100, ge=0)  # visibility filter (ObMan's thresholds)
+    min_obj_pixels: int = Field(100, ge=0)
+    min_obj_visibility: float = Field(0.4, ge=0, le=1)  # share of the object's O-pixels still visible in HO
+    max_attempts: int = Field(50, ge=1)  # resampling attempts per sample index before the shard reports it
+    recycle_every: int = Field(200, ge=0)  # a worker process renders this many samples, then is replaced (0 = never)
+
+    @field_validator("device")
+    @classmethod
+    def _device(cls, v: str) -> str:
+        if v.upper() not in RENDER_DEVICES:
+            raise PydanticCustomError("device", f"must be one of {', '.join(RENDER_DEVICES)} (any case)")
+        return v
+
+    @model_validator(mode="after")
+    def _ranges(self) -> RenderConfig:
+        if self.z_min > self.z_max:
+            raise PydanticCustomError("z_range", f"render.z_min ({self.z_min}) must be <= render.z_max ({self.z_max})")
+        if self.n_train + self.n_val + self.n_test < 1:
+            raise PydanticCustomError("counts", "render.n_train + n_val + n_test must be >= 1 (nothing to render)")
+        return self
 
 
-@dataclass
-class DemoConfig:
+class DemoConfig(_Section):
     out_dir: str = "data/demo"
-    per_category: int = 4  # objects built per category
-    grasp_objects_per_category: int = 1  # objects planned per category
-    render_samples: int = 32  # samples rendered (train split)
-    jobs: int = 2
+    per_category: int = Field(4, ge=1)  # objects built per category
+    grasp_objects_per_category: int = Field(1, ge=1)  # objects planned per category
+    render_samples: int = Field(32, ge=1)  # samples rendered (train split)
+    jobs: int = Field(2, ge=1)
 
 
-@dataclass
-class Config:
-    seed: int = 0  # the one base seed every random stream derives from
-    paths: PathsConfig = field(default_factory=PathsConfig)
-    hand: HandConfig = field(default_factory=HandConfig)
-    objects: ObjectsConfig = field(default_factory=ObjectsConfig)
-    grasps: GraspsConfig = field(default_factory=GraspsConfig)
-    render: RenderConfig = field(default_factory=RenderConfig)
-    demo: DemoConfig = field(default_factory=DemoConfig)
+class Config(_Section):
+    seed: int = Field(0, ge=0)  # the one base seed every random stream derives from
+    paths: PathsConfig = Field(default_factory=PathsConfig)
+    hand: HandConfig = Field(default_factory=HandConfig)
+    objects: ObjectsConfig = Field(default_factory=ObjectsConfig)
+    grasps: GraspsConfig = Field(default_factory=GraspsConfig)
+    render: RenderConfig = Field(default_factory=RenderConfig)
+    demo: DemoConfig = Field(default_factory=DemoConfig)
 
-    def validate(self) -> None:
-        if self.hand.side not in ("right", "left"):
-            raise ConfigError(f"hand.side must be 'right' or 'left', got {self.hand.side!r}")
-        unknown = [c for c in self.objects.categories if c not in CATEGORIES]
-        if unknown:
-            raise ConfigError(f"objects.categories: unknown {unknown}; valid: {sorted(CATEGORIES)}")
-        fr = self.objects.split_fractions
-        if len(fr) != 3 or any(f < 0 for f in fr) or abs(sum(fr) - 1.0) > 1e-6:
-            raise ConfigError(f"objects.split_fractions must be 3 non-negative numbers summing to 1, got {fr}")
-        if self.render.device.upper() not in RENDER_DEVICES:
-            raise ConfigError(f"render.device must be one of {', '.join(RENDER_DEVICES)}, got {self.render.device!r}")
-        if self.render.smplh_gender not in ("auto", "female", "male", "neutral"):
-            raise ConfigError(f"render.smplh_gender must be auto, female, male or neutral, "
-                              f"got {self.render.smplh_gender!r}")
-        if self.render.shard_size < 1:
-            raise ConfigError("render.shard_size must be >= 1")
-        if self.seed < 0:
-            raise ConfigError(f"seed must be non-negative, got {self.seed}")
+    @model_validator(mode="after")
+    def _something_to_build(self) -> Config:
+        if self.objects.per_category == 0 and not self.paths.shapenet_root:
+            raise PydanticCustomError("objects", "objects.per_category is 0 and paths.shapenet_root is empty: "
+                                                 "no objects to build; set one of them")
+        return self
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        return self.model_dump()
 
 
-def _apply(obj: Any, data: dict[str, Any], source: str, prefix: str = "") -> None:
-    fields = {f.name: f for f in dataclasses.fields(obj)}
-    for key, value in data.items():
-        name = f"{prefix}{key}"
-        if key not in fields:
-            raise ConfigError(f"{source}: unknown config key {name!r}; known: {sorted(prefix + k for k in fields)}")
-        current = getattr(obj, key)
-        if dataclasses.is_dataclass(current):
-            if not isinstance(value, dict):
-                raise ConfigError(f"{source}: {name!r} is a section, got {value!r}")
-            _apply(current, value, source, f"{name}.")
-        else:
-            setattr(obj, key, _coerce(current, value, name, source))
+# --------------------------------------------------------------------------------- error messages
+def _field_info(loc: tuple) -> Any:
+    """The pydantic FieldInfo at ``loc`` (('render', 'n_train')), or None."""
+    model: Any = Config
+    info = None
+    for part in loc:
+        fields = getattr(model, "model_fields", None)
+        if not fields or part not in fields:
+            return None
+        info = fields[part]
+        model = info.annotation
+    return info
 
 
-def _coerce(current: Any, value: Any, name: str, source: str) -> Any:
-    if isinstance(current, bool):
-        if isinstance(value, bool):
-            return value
-    elif isinstance(current, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif isinstance(current, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-    elif isinstance(current, str):
-        return str(value)
-    elif isinstance(current, list):
-        if isinstance(value, list):
-            return value
-        if isinstance(value, str):
-            return [v.strip() for v in value.split(",") if v.strip()]
-    raise ConfigError(f"{source}: {name!r} expects {type(current).__name__}, got {value!r}")
+def _type_words(annotation: Any) -> str:
+    if get_origin(annotation) is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(annotation))
+    if get_origin(annotation) is list:
+        return f"a list of {_type_words(get_args(annotation)[0]).removeprefix('a ').removeprefix('an ')}s"
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(annotation, "a value")
+
+
+def _requirement(info: Any) -> str:
+    """What a field accepts, in words: 'an integer from 1 to 100', 'a number > 0'."""
+    words = _type_words(info.annotation)
+    lo = hi = None
+    for m in info.metadata:
+        if isinstance(m, Ge):
+            lo = (m.ge, ">=")
+        elif isinstance(m, Gt):
+            lo = (m.gt, ">")
+        elif isinstance(m, Le):
+            hi = (m.le, "<=")
+        elif isinstance(m, Lt):
+            hi = (m.lt, "<")
+    if lo and hi and lo[1] == ">=" and hi[1] == "<=":
+        return f"{words} from {lo[0]} to {hi[0]}"
+    bounds = [f"{b[1]} {b[0]}" for b in (lo, hi) if b]
+    return f"{words} {' and '.join(bounds)}" if bounds else words
+
+
+def _describe(err: dict) -> str:
+    loc = tuple(str(p) for p in err["loc"] if not isinstance(p, int))
+    key = ".".join(loc) + "".join(f"[{p}]" for p in err["loc"] if isinstance(p, int))
+    info = _field_info(loc)
+    section = _field_info(loc[:-1]) if len(loc) > 1 else None
+    if err["type"] == "extra_forbidden":
+        known_in = section.annotation if section is not None else Config
+        known = sorted(".".join(loc[:-1] + (k,)) for k in known_in.model_fields)
+        return f"unknown config key {key!r}; known: {known}"
+    if err["type"] in ("model_type", "model_attributes_type", "dict_type"):
+        return f"{key!r} is a section ([{key}] in TOML), got {err['input']!r}"
+    if not loc or (info is not None and isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel)):
+        return err["msg"]  # a cross-field rule: its message names the keys
+    custom = err["type"] in ("category", "fractions", "device")
+    if info is None or custom:
+        return f"{key} {err['msg']}, got {err['input']!r}"
+    if any(isinstance(p, int) for p in err["loc"]):  # one item of a list
+        return f"{key} must be {_type_words(get_args(info.annotation)[0])}, got {err['input']!r}"
+    return f"{key} must be {_requirement(info)}, got {err['input']!r}"
+
+
+def _has(data: dict[str, Any], loc: tuple[str, ...]) -> bool:
+    for part in loc:
+        if not isinstance(data, dict) or part not in data:
+            return False
+        data = data[part]
+    return True
+
+
+def _source_of(loc: tuple[str, ...], layers: list[tuple[str, dict[str, Any]]]) -> str:
+    """The last layer that set the key at ``loc`` (for a cross-field rule: any key of its section)."""
+    for source, data in reversed(layers):
+        if _has(data, loc):
+            return source
+    return "defaults"
+
+
+def _validated(layers: list[tuple[str, dict[str, Any]]], base: dict[str, Any] | None = None) -> Config:
+    """The defaults (or ``base``) with each ``(source, data)`` layer merged on top, validated once,
+    so that later layers may fix what earlier ones leave inconsistent (z_min, then z_max)."""
+    merged = base or {}
+    for _, data in layers:
+        merged = _merge(merged, data)
+    try:
+        return Config.model_validate(merged)
+    except ValidationError as exc:
+        # Every problem, on one line: the user fixes them all in one go.
+        msgs = []
+        for e in exc.errors(include_url=False):
+            loc = tuple(str(p) for p in e["loc"] if not isinstance(p, int))
+            msgs.append(f"{_source_of(loc, layers)}: {_describe(e)}")
+        raise ConfigError("; ".join(dict.fromkeys(msgs))) from None
+
+
+# --------------------------------------------------------------------------------- loading
+def _merge(base: dict[str, Any], data: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in data.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _apply(obj: Config, data: dict[str, Any], source: str) -> None:
+    """Set the values of ``data`` (nested dict) on ``obj`` in place, validating the whole result
+    (workers rebuild the driver's configuration this way)."""
+    new = _validated([(source, data)], base=obj.to_dict())
+    for name in Config.model_fields:
+        setattr(obj, name, getattr(new, name))
+
+
+def _toml_value(raw: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw  # a bare word: the string itself
 
 
 def parse_override(text: str) -> dict[str, Any]:
-    """``'objects.per_category=5'`` -> ``{'objects': {'per_category': 5}}`` (TOML value syntax,
-    bare words taken as strings)."""
+    """``'objects.per_category=5'`` -> ``{'objects': {'per_category': 5}}``.
+
+    Values use TOML syntax with bare words taken as strings; a string key keeps the text
+    as typed (``paths.mano_dir=2024`` is the folder '2024'), a list key takes
+    comma-separated items (``objects.split_fractions=0.7,0.15,0.15``) or a TOML array.
+    """
     if "=" not in text:
-        raise ConfigError(f"override {text!r}: expected section.key=value")
+        raise ConfigError(f"--set {text!r}: expected section.key=value")
     key, raw = text.split("=", 1)
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
+    parts = [p.strip() for p in key.strip().split(".")]
+    raw = raw.strip()
+    info = _field_info(tuple(parts))
+    annotation = info.annotation if info is not None else None
+    if annotation is str:
+        value: Any = _toml_value(raw) if raw[:1] in ("'", '"') else raw
+    elif get_origin(annotation) is list and not raw.startswith("["):
+        value = [_toml_value(v.strip()) for v in raw.split(",") if v.strip()]
+    else:
+        value = _toml_value(raw)
     out: dict[str, Any] = {}
     node = out
-    parts = key.strip().split(".")
     for p in parts[:-1]:
         node = node.setdefault(p, {})
     node[parts[-1]] = value
@@ -191,21 +307,19 @@ def parse_override(text: str) -> dict[str, Any]:
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """Defaults, then the TOML file (if any), then overrides, then validation."""
-    cfg = Config()
+    """Defaults, then the TOML file (if any), then overrides, then validation of the result."""
+    layers: list[tuple[str, dict[str, Any]]] = []
     if path:
         p = Path(path)
         if not p.is_file():
             raise ConfigError(f"{p}: config file not found")
         try:
             data = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: invalid TOML ({exc})") from exc
-        _apply(cfg, data, str(p))
-    for ov in overrides:
-        _apply(cfg, parse_override(ov), f"override {ov!r}")
-    cfg.validate()
-    return cfg
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{p}: invalid TOML ({exc})") from None
+        layers.append((str(p), data))
+    layers += [(f"--set {ov}", parse_override(ov)) for ov in overrides]
+    return _validated(layers)
 
 
 def config_toml(cfg: Config) -> str:

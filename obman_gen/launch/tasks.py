@@ -42,7 +42,7 @@ class TaskResult:
 
 def absolute_paths(cfg: Config) -> Config:
     """Paths made absolute against the driver's directory: workers may start elsewhere."""
-    for name in cfg.paths.__dataclass_fields__:
+    for name in type(cfg.paths).model_fields:
         v = getattr(cfg.paths, name)
         if v:
             setattr(cfg.paths, name, str(Path(v).expanduser().resolve()))
