@@ -16,14 +16,20 @@ from typing import Any
 import numpy as np
 
 from obman_gen.atomic import write_json
+from obman_gen.errors import UserError
 from obman_gen.hand.model import HandModel
 
 FORMAT = "obman-gen grasps v1"
 SIGNATURE_TOLERANCE_M = 1e-6  # same hand if every signature point agrees this closely
 
 
-class GraspFileError(ValueError):
+class GraspFileError(UserError, ValueError):
     """A grasp file is missing, unreadable, or was planned for another hand or mesh."""
+
+
+class GraspFileDamaged(GraspFileError):
+    """A grasp file exists but is truncated or malformed: never skipped in silence, since its
+    object would drop out of the dataset unnoticed; the message names the file and the fix."""
 
 
 def grasp_path(grasps_dir: str | os.PathLike, object_id: str) -> Path:
@@ -71,16 +77,59 @@ def write_grasp_file(path: str | os.PathLike, doc: dict[str, Any]) -> None:
     write_json(path, doc)
 
 
-def read_grasp_file(path: str | os.PathLike) -> dict[str, Any]:
+def _object_id_of(path: Path) -> str | None:
+    """``.../grasps/procedural/bottle/000001.json`` -> ``procedural/bottle/000001`` (see :func:`grasp_path`)."""
+    parts = path.with_suffix("").parts
+    if "grasps" not in parts:
+        return None
+    k = len(parts) - 1 - parts[::-1].index("grasps")
+    return "/".join(parts[k + 1:]) or None
+
+
+def replan_hint(path: Path, object_id: str | None = None) -> str:
+    oid = object_id or _object_id_of(path)
+    cmd = f"obman-gen grasps --object {oid}" if oid else "obman-gen grasps"
+    return f"re-plan that object: `{cmd}` (with the same --config/--set)"
+
+
+def _malformed(doc: Any) -> str | None:
+    """What is wrong with a parsed grasp file's structure, or None. Checks what readers index."""
+    if not isinstance(doc, dict):
+        return f"holds a JSON {type(doc).__name__}, not an object"
+    if doc.get("format") != FORMAT:
+        return f"format is {doc.get('format')!r}, not {FORMAT!r}"
+    for key in ("hand", "object_mesh"):
+        if not isinstance(doc.get(key), dict):
+            return f"{key!r} is missing or not an object"
+    grasps = doc.get("grasps")
+    if not isinstance(grasps, list):
+        return "'grasps' is missing or not a list"
+    for k, g in enumerate(grasps):
+        if not isinstance(g, dict):
+            return f"grasp {k} is not an object"
+        for key, n in (("mano_pose", 48), ("mano_trans", 3)):
+            v = g.get(key)
+            if not (isinstance(v, list) and len(v) == n and all(isinstance(x, (int, float)) for x in v)):
+                return f"grasp {k}: {key!r} is not a list of {n} numbers"
+        if not isinstance(g.get("epsilon"), (int, float)):
+            return f"grasp {k}: 'epsilon' is not a number"
+    return None
+
+
+def read_grasp_file(path: str | os.PathLike, object_id: str | None = None) -> dict[str, Any]:
+    """The parsed grasp file. :class:`GraspFileError` if missing; :class:`GraspFileDamaged`
+    (naming the file and the command that re-plans ``object_id``) if truncated or malformed."""
     path = Path(path)
     if not path.is_file():
         raise GraspFileError(f"{path}: grasp file not found; run `obman-gen grasps` (or `make grasps`) first")
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_bytes())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GraspFileError(f"{path}: not a valid grasp file ({exc}); delete it and re-plan with `obman-gen grasps`") from exc
-    if doc.get("format") != FORMAT or "grasps" not in doc:
-        raise GraspFileError(f"{path}: not an {FORMAT!r} file; re-plan with `obman-gen grasps`")
+        raise GraspFileDamaged(f"{path}: damaged grasp file (truncated or not JSON: {exc}); "
+                               f"{replan_hint(path, object_id)}") from None
+    problem = _malformed(doc)
+    if problem:
+        raise GraspFileDamaged(f"{path}: not a valid {FORMAT!r} file ({problem}); {replan_hint(path, object_id)}")
     return doc
 
 

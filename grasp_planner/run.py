@@ -113,7 +113,10 @@ def count_kept(grasps_dir: str | os.PathLike, ids: list[str]) -> tuple[int, int,
     for oid in ids:
         p = grasp_path(grasps_dir, oid)
         if p.is_file():
-            g = read_grasp_file(p)["grasps"]
+            try:
+                g = read_grasp_file(p, object_id=oid)["grasps"]
+            except GraspFileError:  # a damaged file whose re-plan failed: counted among the failures
+                continue
             kept += len(g)
             with2 += len(g) >= 2
             eps_pos += sum(x["epsilon"] > 0 for x in g)
@@ -134,6 +137,9 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
         params.vhacd_cache_dir = str(grasps_dir / ".vhacd_cache")
     lib = ObjectLibrary(manifest)
     model = load_hand_model(side, mano_dir=mano_dir, cache_dir=cache_dir)
+    if ids:
+        for oid in ids:
+            lib.record(oid)  # an unknown id: one clear error naming the manifest
     todo_ids = ids or lib.ids(split=split, category=category)
     if limit:
         todo_ids = todo_ids[:limit]

@@ -161,7 +161,7 @@ def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
     summary = plan_manifest(
         manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
         mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None,
-        split=args.split, category=args.category, limit=args.limit, jobs=args.jobs or cfg.grasps.jobs,
+        split=args.split, category=args.category, ids=args.objects, limit=args.limit, jobs=args.jobs or cfg.grasps.jobs,
         params=_planner_params(cfg), force=args.force,
     )
     write_resolved_config(cfg, manifests / "grasps")
@@ -176,9 +176,15 @@ def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
 
 
 def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
-    from render.plan import load_or_create_plan, shards_of
-    from render.shard import render_shard
+    from render.inputs import check_render_inputs
+    from render.plan import load_or_create_plan, plan_from_config, shards_of
+    from render.shard import record_path, render_shard
 
+    if not args.plan:  # inputs checked before the plan, the dataset card or any sample is written
+        shards = shards_of(plan_from_config(cfg))
+        chosen = [s for s in shards if args.shard is None or s.shard == args.shard]
+        out = Path(cfg.paths.out_dir)
+        check_render_inputs(cfg, sorted({s.split for s in chosen if not record_path(out, s.shard).is_file()}))
     plan = load_or_create_plan(cfg)
     if args.plan:  # for cluster scripts: the shard count, without rendering
         n = len(shards_of(plan))
@@ -333,6 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--split", choices=("train", "val", "test"))
             sp.add_argument("--category")
             sp.add_argument("--limit", type=int, help="plan at most this many objects")
+            sp.add_argument("--object", dest="objects", action="append", metavar="ID",
+                            help="plan only this object id (repeatable), e.g. to re-plan one damaged grasp file")
             sp.add_argument("--force", action="store_true", help="re-plan objects that already have a grasp file")
     return p
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from obman_gen.atomic import write_json
+from obman_gen.errors import UserError
 
 FORMAT = "obman-gen render plan v1"
 
@@ -28,7 +29,7 @@ class Shard:
         return range(self.start, self.stop)
 
 
-class PlanError(ValueError):
+class PlanError(UserError, ValueError):
     pass
 
 

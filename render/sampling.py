@@ -12,6 +12,7 @@ returns a rigid ``carry`` that the object and the MANO annotations then follow.
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -20,7 +21,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, read_grasp_file
+from grasp_planner.grasp_file import GraspFileDamaged, GraspFileError, check_compatible, grasp_path, read_grasp_file
 from obman_gen.hand.model import HandModel
 from obman_gen.hand.schema import ROOT_KEYPOINT
 from obman_gen.objects.library import ObjectLibrary
@@ -36,6 +37,9 @@ from obman_gen.scene import (
     MeshSpec,
     SceneDescription,
 )
+
+log = logging.getLogger(__name__)
+
 
 @dataclass
 class GraspRef:
@@ -64,13 +68,18 @@ class GraspIndex:
         for oid in lib.ids(split=split):
             p = grasp_path(grasps_dir, oid)
             try:
-                doc = read_grasp_file(p)
+                doc = read_grasp_file(p, object_id=oid)
                 check_compatible(doc, model, lib.record(oid)["mesh_sha256"], p)
-            except GraspFileError as exc:
+            except GraspFileDamaged:
+                raise  # a damaged file would drop its object from the split unnoticed
+            except GraspFileError as exc:  # not planned (or planning failed), or for another hand/mesh
                 self.problems.append(str(exc))
                 continue
             for k, g in enumerate(doc["grasps"]):
                 self.refs.append(GraspRef(oid, k, g))
+        if self.problems:
+            log.warning("split %r: %d objects without usable grasps, left out (first: %s)",
+                        split, len(self.problems), self.problems[0])
         if not self.refs:
             detail = ("; e.g. " + self.problems[0]) if self.problems else ""
             raise GraspFileError(f"no usable grasps for split {split!r} under {grasps_dir}: run `make grasps` "

@@ -11,12 +11,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from obman_gen.errors import UserError
 from obman_gen.seeding import derive_rng
 
 SPLITS = ("train", "val", "test")
 
 
-class BackgroundError(RuntimeError):
+class BackgroundError(UserError, RuntimeError):
     """A background image could not be read; the message names the file (or database and key)."""
 
 
@@ -87,7 +88,10 @@ class LSUNSource:
         self._pid = os.getpid()
         self._by_split = {s: [] for s in SPLITS}
         for db in dbs:
-            for key in self._keys(db, cache_dir):
+            keys = self._keys(db, cache_dir)
+            if not keys:
+                raise BackgroundError(f"{db}: the LSUN LMDB database is empty (no images); fix paths.lsun_root")
+            for key in keys:
                 ref = f"{db.name}/{key}"
                 self._by_split[split_of(f"lsun:{ref}")].append(ref)
 
@@ -109,8 +113,14 @@ class LSUNSource:
             lines = cache.read_text().splitlines()
             if lines and lines[0] == stamp:
                 return lines[1:]
-        with self._env(db.name).begin(write=False) as txn:
-            keys = [k.decode("ascii") for k in txn.cursor().iternext(keys=True, values=False)]
+        import lmdb
+
+        try:
+            with self._env(db.name).begin(write=False) as txn:
+                keys = [k.decode("ascii") for k in txn.cursor().iternext(keys=True, values=False)]
+        except (lmdb.Error, UnicodeDecodeError) as exc:
+            raise BackgroundError(f"{db}: not a readable LSUN LMDB database ({type(exc).__name__}: {exc}); "
+                                  f"re-download it or fix paths.lsun_root") from None
         if cache:
             from obman_gen.atomic import write_text
 

@@ -19,12 +19,14 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from obman_gen.errors import UserError
+
 SPLITS = ("train", "val", "test")
 POSE_WIDTH = 156
 N_BODY_JOINTS = 21
 
 
-class MocapFileError(ValueError):
+class MocapFileError(UserError, ValueError):
     """A MoCap file is unreadable or not in the AMASS SMPL+H layout."""
 
 

@@ -50,6 +50,7 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial.transform import Rotation
 
+from ..errors import UserError
 from ..hand.mano_pkl import _MANOUnpickler, _to_numpy
 from ..hand.schema import JOINT_NAMES as MANO_JOINT_NAMES
 from .skeleton import BODY_PART_LABELS
@@ -74,7 +75,7 @@ RIGHT_HAND_START = SJ["right_index1"]
 SMPLH_N_VERTS = 6890
 
 
-class SMPLHFileError(ValueError):
+class SMPLHFileError(UserError, ValueError):
     """SMPL+H model files are missing or unreadable."""
 
 

@@ -17,10 +17,11 @@ import numpy as np
 import scipy.sparse
 
 from obman_gen.atomic import write_pickle
+from obman_gen.errors import UserError
 from obman_gen.hand.schema import N_JOINTS, REQUIRED_KEYS
 
 
-class MANOFileError(ValueError):
+class MANOFileError(UserError, ValueError):
     """A MANO-format file is missing, unreadable or does not match the schema."""
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from obman_gen.atomic import write_text
 from obman_gen.config import Config
+from obman_gen.errors import UserError
 
 from .progress import Progress
 from .tasks import Task, TaskResult, absolute_paths, grasp_tasks, render_tasks
@@ -27,7 +28,7 @@ STAGES = ("grasps", "render")
 ENGINES = ("local", "ray")
 
 
-class LaunchError(RuntimeError):
+class LaunchError(UserError, RuntimeError):
     pass
 
 

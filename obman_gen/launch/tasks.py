@@ -119,6 +119,7 @@ def render_tasks(cfg: Config, shards: list[int] | None = None) -> tuple[list[Tas
     Creates the plan and the dataset-level files (card, hand model, resolved config) here, once,
     so concurrent shard tasks never race to write them.
     """
+    from render.inputs import check_render_inputs
     from render.plan import load_or_create_plan, plan_from_config, shards_of
     from render.shard import ShardError, _done, _prepare_dataset_dir, record_path
 
@@ -130,7 +131,7 @@ def render_tasks(cfg: Config, shards: list[int] | None = None) -> tuple[list[Tas
         raise ShardError(f"shards {bad} do not exist: the plan has shards 0..{len(all_shards) - 1}")
     out = Path(cfg.paths.out_dir)
     todo_shards = [all_shards[k] for k in ids if not record_path(out, k).is_file()]
-    _check_render_inputs(cfg, sorted({s.split for s in todo_shards}))
+    check_render_inputs(cfg, sorted({s.split for s in todo_shards}))
     load_or_create_plan(cfg)
     _prepare_dataset_dir(cfg, out, plan)
     tasks, complete = [], 0
@@ -159,22 +160,6 @@ def _worker_renderer(cfg: Config, split: str):
             _RENDERER["renderer"].close()
         _RENDERER.update(key=key, renderer=SampleRenderer(cfg, split))
     return _RENDERER["renderer"]
-
-
-def _check_render_inputs(cfg: Config, splits: list[str]) -> None:
-    """The object manifest and usable grasps of every split to render, checked once in the driver:
-    a missing input is one clear error before any worker starts or anything is written."""
-    from obman_gen.hand.model import load_hand_model
-    from obman_gen.objects.library import ObjectLibrary
-    from render.sampling import GraspIndex
-
-    if not splits:
-        return
-    manifests = Path(cfg.paths.manifests_dir)
-    lib = ObjectLibrary(manifests / "objects.jsonl")
-    model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None)
-    for split in splits:
-        GraspIndex(lib, manifests / "grasps", model, split)
 
 
 def _run_render(cfg: Config, task: Task, report: Report) -> TaskResult:

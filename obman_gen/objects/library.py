@@ -16,11 +16,24 @@ from typing import Iterator
 import numpy as np
 import trimesh
 
+from obman_gen.errors import UserError
+
 HEADER_KEY = "_manifest"
 
 
-class ManifestNotFoundError(FileNotFoundError):
+class ManifestNotFoundError(UserError, FileNotFoundError):
     """No objects.jsonl where one was expected."""
+
+
+class ManifestError(UserError, ValueError):
+    """An objects.jsonl line is not valid JSON."""
+
+
+class UnknownObjectError(UserError, KeyError):
+    """An object id that is not in the manifest."""
+
+    def __str__(self) -> str:  # KeyError would print the message's repr
+        return str(self.args[0])
 
 
 def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -77,7 +90,7 @@ def read_manifest(path: str | os.PathLike) -> tuple[dict, list[dict]]:
             try:
                 item = json.loads(line)
             except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}:{lineno}: not valid JSON ({exc}); rebuild it with `obman-gen assets`") from exc
+                raise ManifestError(f"{path}:{lineno}: not valid JSON ({exc}); rebuild it with `obman-gen assets`") from exc
             if HEADER_KEY in item:
                 header = item[HEADER_KEY]
             else:
@@ -125,7 +138,7 @@ class ObjectLibrary:
         try:
             return self._by_id[object_id]
         except KeyError:
-            raise KeyError(f"object {object_id!r} is not in {self.manifest_path} ({len(self)} objects)") from None
+            raise UnknownObjectError(f"object {object_id!r} is not in {self.manifest_path} ({len(self)} objects)") from None
 
     def mesh_path(self, object_id: str) -> Path:
         p = Path(self.record(object_id)["mesh"])

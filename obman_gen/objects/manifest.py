@@ -10,7 +10,8 @@ Outputs (``out_dir`` is usually ``manifests/``, ``mesh_dir`` ``assets/objects/``
     :data:`RECORD_FIELDS`. ``mesh`` is relative to ``mesh_dir``. Same inputs
     and seed → byte-identical file; written atomically.
 ``<out_dir>/rejected_objects.jsonl``
-    One line per skipped object: id, category, source, source_path, reason.
+    One line per skipped object: id, category, source, source_path, reason. When every
+    candidate is rejected this is the only file written (:class:`NoUsableObjects`).
 ``<mesh_dir>/procedural/<category>/<n:06d>.obj``
     Procedural meshes (metres, with UVs), generated with
     ``derive_rng(base_seed, 'objects', id)``.
@@ -40,6 +41,7 @@ import trimesh
 from tqdm import tqdm
 
 from obman_gen.atomic import atomic_path, write_text
+from obman_gen.errors import UserError
 from obman_gen.objects.categories import CATEGORIES, DEFAULT_CATEGORIES
 from obman_gen.objects.library import HEADER_KEY, read_obj
 from obman_gen.objects.mesh_io import obj_text
@@ -54,6 +56,10 @@ from obman_gen.objects.validate import FACE_BUDGET, REPAIR_VERSION, VOXEL_DIVISI
 from obman_gen.seeding import derive_rng
 
 MANIFEST_VERSION = 1
+
+
+class NoUsableObjects(UserError, RuntimeError):
+    """Every candidate object was rejected: there is nothing to plan grasps for or render."""
 SPLITS = ("train", "val", "test")
 #: Fields of every object record, in file order (procedural records add ``params``):
 #: id ('procedural/<category>/<n:06d>' | 'shapenet/<synset>/<model_id>'), category, synset,
@@ -468,8 +474,13 @@ def build_object_manifest(
               for r in records]
     manifest_path = out_dir / "objects.jsonl"
     rejected_path = out_dir / "rejected_objects.jsonl"
-    write_text(manifest_path, "\n".join(lines) + "\n")
     write_text(rejected_path, "".join(json.dumps(r) + "\n" for r in rejected))
+    if not records:  # an empty manifest would only fail later, in grasps or render
+        first = rejected[0] if rejected else None
+        example = f" (e.g. {first['id']}: {first['reason']})" if first else ""
+        raise NoUsableObjects(f"no usable objects: all {len(rejected)} candidates were rejected{example}; "
+                              f"every reason is in {rejected_path}. {manifest_path} was not written")
+    write_text(manifest_path, "\n".join(lines) + "\n")
 
     per_cat = {c: sum(r["category"] == c for r in records) for c in cats}
     per_src = {s: sum(r["source"] == s for r in records) for s in ("procedural", "shapenet")}

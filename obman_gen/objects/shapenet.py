@@ -22,6 +22,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import trimesh
 
+from obman_gen.errors import UserError
 from obman_gen.objects.categories import CATEGORIES, DEFAULT_CATEGORIES, Category
 from obman_gen.objects.validate import FACE_BUDGET, VOXEL_DIVISIONS, MeshLoadError, ValidationReport, load_mesh, repair_mesh
 from obman_gen.seeding import derive_rng
@@ -30,7 +31,7 @@ SHAPENET_LAYOUT = "<root>/<synset>/<model_id>/models/model_normalized.obj"
 MODEL_RELPATH = Path("models") / "model_normalized.obj"
 
 
-class ShapeNetLayoutError(FileNotFoundError):
+class ShapeNetLayoutError(UserError, FileNotFoundError):
     """The ShapeNet root is missing or holds none of the requested synsets."""
 
 

@@ -25,13 +25,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..errors import UserError
 from .subjects import SPLIT_FRACTIONS
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 SPLITS = ("train", "val", "test")
 
 
-class TextureError(RuntimeError):
+class TextureError(UserError, RuntimeError):
     """A texture file could not be read or decoded."""
 
 
