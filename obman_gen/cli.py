@@ -278,7 +278,7 @@ COMMANDS = {
 def _config_arguments(p: argparse.ArgumentParser, suffix: str = "") -> None:
     """--config and --set, on the main parser and (``suffix``: their own destinations, merged in
     :func:`parse_args`) on each command, so they may come before or after the command name."""
-    p.add_argument("--config", dest="config" + suffix, default=None,
+    p.add_argument("--config", dest="config" + suffix, default=None, metavar="FILE",
                    help="TOML configuration file (every key optional)")
     p.add_argument("--set", dest="overrides" + suffix, action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config value, e.g. --set seed=3 --set paths.mano_dir=/data/mano "
