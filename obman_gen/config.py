@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
 import tomli_w
-from annotated_types import Ge, Gt, Le, Lt
+from annotated_types import Ge, Gt, Le, Lt, MinLen
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
@@ -198,6 +198,7 @@ def _requirement(info: Any) -> str:
     if lo and hi and lo[1] == ">=" and hi[1] == "<=":
         return f"{words} from {lo[0]} to {hi[0]}"
     bounds = [f"{b[1]} {b[0]}" for b in (lo, hi) if b]
+    bounds += [f"with at least {m.min_length} item(s)" for m in info.metadata if isinstance(m, MinLen)]
     return f"{words} {' and '.join(bounds)}" if bounds else words
 
 
