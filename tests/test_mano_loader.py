@@ -166,7 +166,11 @@ def test_save_and_reload_round_trip(tmp_path, fake):
 
 def test_left_is_mirror_of_right(fake):
     right = model_from_dict(fake, "right", "mano")
-    left = model_from_dict(mirror_model(fake), "left", "mano")
+    # Without tip ids in the file each side takes manopth's ids (its left middle tip is vertex 445) ...
+    assert right.tip_vertex_ids["middle"] == 444
+    assert model_from_dict(mirror_model(fake), "left", "mano").tip_vertex_ids["middle"] == 445
+    # ... so for an exact mirror (a random fake has no fingertip), name the right's tips.
+    left = model_from_dict({**mirror_model(fake), "tip_vertex_ids": right.tip_vertex_ids}, "left", "mano")
     rng = np.random.default_rng(7)
     pose = rng.normal(scale=0.4, size=(3, 48))
     betas = rng.normal(size=(3, 10))

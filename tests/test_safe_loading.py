@@ -176,7 +176,9 @@ def test_hand_model_dir(ds_root, tmp_path, hand_model):
     assert problems and SYSTEM in problems[0] and not marker.exists()
     # The real thing: a dataset's copy of the embedded hand file.
     evil.unlink()
-    shutil.copy(hand_model.path, hdir / "EMBEDDED_RIGHT.pkl")
+    from obman_gen.assets import embedded_hand_bytes
+
+    (hdir / "EMBEDDED_RIGHT.pkl").write_bytes(embedded_hand_bytes("right"))
     ds = ObManDataset(ds_root, "train", hand_model_dir=hdir)
     np.testing.assert_array_equal(ds.hand_faces["right"].numpy(), np.asarray(hand_model.faces))
 
