@@ -52,8 +52,13 @@ _SIGNATURES: dict[str, np.ndarray] = {}  # by model sha256: one forward pass per
 
 def hand_record(model: HandModel) -> dict[str, Any]:
     sig = np.round(hand_signature(model), 9)
-    return {"source": model.source, "side": model.side, "sha256": model.sha256,
-            "file": Path(model.path).name, "tip_convention": model.tip_convention, "signature": sig.tolist()}
+    rec = {"source": model.source, "side": model.side, "sha256": model.sha256,
+           "file": Path(model.path).name, "tip_convention": model.tip_convention, "signature": sig.tolist()}
+    if model.source == "embedded":
+        from obman_gen.assets import asset_version
+
+        rec["asset_version"] = asset_version()
+    return rec
 
 
 def same_hand(record: dict[str, Any], model: HandModel) -> bool:
