@@ -5,7 +5,11 @@ id, so an image never changes split when others are added.
 """
 from __future__ import annotations
 
+import io
 import os
+import re
+import struct
+import warnings
 from pathlib import Path
 
 import cv2
@@ -27,11 +31,55 @@ def split_of(key: str, fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)) 
     return SPLITS[int(np.searchsorted(c, u, side="right").clip(0, 2))]
 
 
+#: Backgrounds end up as ~256 px crops: larger images are decoded at reduced size (JPEG's DCT
+#: scaling) or downscaled, so a worker never holds more than about this many decoded pixels.
+MAX_PIXELS = 4096 * 4096
+#: Formats without reduced decoding are decoded whole first: above this they are refused.
+MAX_FULL_DECODE_PIXELS = 8192 * 8192
+_REDUCED = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
+
+
+def image_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) from the encoded image's header, without decoding pixels (None if unknown)."""
+    from PIL import Image
+
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24:  # IHDR comes first: width, height
+        return struct.unpack(">II", data[16:24])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data)) as im:
+                return im.size
+    except Image.DecompressionBombError as exc:  # PIL refuses to open beyond ~179 MP; parse its message
+        nums = [int(n) for n in re.findall(r"\d+", str(exc))]
+        return (nums[0], 1) if nums else (MAX_FULL_DECODE_PIXELS + 1, 1)
+    except Exception:  # noqa: BLE001 - unknown header: cv2 may still decode it (or says it cannot)
+        return None
+
+
 def decode_image(data: bytes, where: str) -> np.ndarray:
-    """Encoded bytes (JPEG/PNG/WebP) -> RGB uint8; BackgroundError naming ``where`` if undecodable."""
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    """Encoded bytes (JPEG/PNG/WebP) -> RGB uint8 of at most ``MAX_PIXELS`` pixels.
+
+    Raises BackgroundError naming ``where`` if undecodable, or if it is a non-JPEG image too
+    large to decode whole (``MAX_FULL_DECODE_PIXELS``).
+    """
+    flag = cv2.IMREAD_COLOR
+    size = image_size(data) if data else None
+    if size is not None and size[0] * size[1] > MAX_PIXELS:
+        n = size[0] * size[1]
+        if data[:2] == b"\xff\xd8":  # JPEG: decode at 1/2, 1/4 or 1/8 scale directly
+            factor = next((f for f in (2, 4, 8) if n / f**2 <= MAX_PIXELS), 8)
+            flag = _REDUCED[factor]
+        elif n > MAX_FULL_DECODE_PIXELS:
+            raise BackgroundError(f"{where}: a {n / 1e6:.0f}-megapixel image is over the "
+                                  f"{MAX_FULL_DECODE_PIXELS / 1e6:.0f} MP decoding cap; downscale it or remove it")
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), flag) if data else None
     if img is None or img.size == 0:
         raise BackgroundError(f"{where}: not a decodable image (corrupt or unsupported format)")
+    h, w = img.shape[:2]
+    if h * w > MAX_PIXELS:
+        s = np.sqrt(MAX_PIXELS / (h * w))
+        img = cv2.resize(img, (max(1, int(w * s)), max(1, int(h * s))), interpolation=cv2.INTER_AREA)
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
