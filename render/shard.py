@@ -6,27 +6,40 @@ passes the visibility filter is written. Finished samples (meta present) are nev
 redone; a worker process renders at most ``render.recycle_every`` samples before a
 fresh one replaces it (Blender leaks across thousands of scenes). When every sample
 exists, the shard writes its completion record ``<out>/shards/shard_NNNN.json``.
+
+One process renders a shard at a time (``shards/shard_NNNN.lock``, released by the kernel when
+its holder dies): a second run of the same shard (a scheduler's requeue) exits with a message.
+Workers die with the runner, so a killed runner's rerun never races its orphan.
 """
 from __future__ import annotations
 
-import hashlib
-import json
+import contextlib
+import logging
 import multiprocessing as mp
+import os
 import time
 import traceback
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 from obman_gen.atomic import write_json
 from obman_gen.config import Config
+from obman_gen.dataset.card import prepare_dataset
 from obman_gen.dataset.layout import sample_paths
+from obman_gen.locks import LockBusy, file_lock
 from render.plan import Shard, load_or_create_plan, plan_hash, shards_of
+
+log = logging.getLogger(__name__)
 
 
 class ShardError(RuntimeError):
     pass
+
+
+class ShardBusy(ShardError):
+    """Another live process is rendering this shard."""
 
 
 @dataclass
@@ -40,13 +53,16 @@ class ShardSummary:
     failed: list[int]
     seconds: float
     render_seconds: float
+    #: Records this run could not write (a full disk, say): the shard is not known complete.
+    record_errors: list[str] = field(default_factory=list)
 
     def __str__(self) -> str:
         per = self.seconds / max(self.rendered, 1)
         share = self.seconds / self.render_seconds if self.render_seconds else float("nan")
-        return (f"shard {self.shard} ({self.split}): {self.samples} samples ({self.rendered} rendered, "
+        text = (f"shard {self.shard} ({self.split}): {self.samples} samples ({self.rendered} rendered, "
                 f"{self.resumed} already done, {len(self.failed)} failed), {self.rejected_attempts} rejected attempts; "
                 f"{per:.2f} s/sample, pipeline/render time {share:.2f}")
+        return "; ".join([text, *self.record_errors])
 
 
 def _done(out: Path, split: str, i: int) -> bool:
@@ -57,10 +73,18 @@ def record_path(out: Path, shard: int) -> Path:
     return out / "shards" / f"shard_{shard:04d}.json"
 
 
-def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue) -> None:
+def lock_path(out: Path, shard: int) -> Path:
+    return out / "shards" / f"shard_{shard:04d}.lock"
+
+
+def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: int | None = None) -> None:
     """Child process: render ``indices`` of one shard, reporting each sample to the parent."""
     import sys
 
+    from obman_gen.orphans import die_with_parent, exit_if_orphaned
+
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
     # A parent that imported bpy passes bpy's script folders on sys.path; they shadow the real module.
     sys.path[:] = [p for p in sys.path if "bpy" not in Path(p).parts]
     try:
@@ -72,6 +96,8 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue) -> None:
         _apply(cfg, cfg_dict, "worker")
         renderer = SampleRenderer(cfg, shard["split"])
         for i in indices:
+            if parent_pid is not None:
+                exit_if_orphaned(parent_pid)  # where prctl is missing: stop at the next sample
             try:
                 info = renderer.render_index(i)
                 queue.put(("ok", i, info))
@@ -91,8 +117,6 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
     ``renderer``: a :class:`render.sample.SampleRenderer` of this config and the shard's split to
     render with in this process (kept open: a worker reuses it across shards).
     """
-    from tqdm import tqdm
-
     plan = load_or_create_plan(cfg)
     shards = shards_of(plan)
     if not 0 <= shard_id < len(shards):
@@ -100,7 +124,26 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
                          f"(render.n_train/n_val/n_test and render.shard_size set them)")
     shard = shards[shard_id]
     out = Path(cfg.paths.out_dir)
-    _prepare_dataset_dir(cfg, out, plan)
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(file_lock(lock_path(out, shard_id), blocking=False))
+        except LockBusy as exc:
+            raise ShardBusy(f"shard {shard_id} is already being rendered ({exc.holder or 'by another process'}; "
+                            f"lock {exc.path}); this run renders nothing. Wait for that run to end (a killed "
+                            f"one releases the lock at once), then run again to finish what it left") from None
+        return _render_locked(cfg, plan, shard, out, progress, in_process, on_sample, renderer)
+
+
+def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: bool, in_process: bool,
+                   on_sample: Callable[[int, bool], None] | None, renderer) -> ShardSummary:
+    from tqdm import tqdm
+
+    shard_id = shard.shard
+    try:
+        settings = _prepare_dataset_dir(cfg, out, plan)
+    except OSError as exc:  # a full disk at the start, say: nothing is rendered; a rerun completes them
+        raise ShardError(f"{out}: the dataset-level files (hand model, card, resolved config) could not be "
+                         f"written ({exc}); free space and run again") from exc
     todo = [i for i in shard.indices() if not _done(out, shard.split, i)]
     resumed = shard.stop - shard.start - len(todo)
     t0 = time.perf_counter()
@@ -130,7 +173,8 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
         while remaining:
             batch, remaining = remaining[:chunk], remaining[chunk:]
             queue = ctx.Queue()
-            proc = ctx.Process(target=_worker, args=(cfg.to_dict(), shard.__dict__, batch, queue), daemon=True)
+            proc = ctx.Process(target=_worker, args=(cfg.to_dict(), shard.__dict__, batch, queue, os.getpid()),
+                               daemon=True)
             proc.start()
             seen: set[int] = set()
             while True:
@@ -168,25 +212,45 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
     summary = ShardSummary(shard=shard_id, split=shard.split, samples=shard.stop - shard.start, rendered=len(infos),
                            resumed=resumed, rejected_attempts=sum(len(v.get("rejected", [])) for v in infos.values()),
                            failed=sorted(failed), seconds=seconds, render_seconds=render_s)
+    failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"
     if failed:
-        write_json(out / "shards" / f"shard_{shard_id:04d}.failed.json", {str(k): v for k, v in sorted(failed.items())})
         first = min(failed)
+        try:
+            write_json(failed_path, {str(k): v for k, v in sorted(failed.items())})
+            where = f"all in {failed_path.relative_to(out)}"
+        except OSError as exc:  # a full disk fails the samples and then their record too
+            where = f"the failure record {failed_path.relative_to(out)} could not be written: {exc}"
+            summary.record_errors.append(f"failure record not written ({exc})")
         print(f"shard {shard_id}: {len(failed)} samples failed; first, sample {first}: "
-              f"{failed[first].splitlines()[0]} (all in shards/shard_{shard_id:04d}.failed.json)")
+              f"{failed[first].splitlines()[0]} ({where})")
+    elif failed_path.is_file():
+        failed_path.unlink()  # an earlier run's failures are resolved
     if all(_done(out, shard.split, i) for i in shard.indices()):
-        write_completion_record(out, shard, plan, summary)
+        try:
+            write_completion_record(out, shard, plan, summary, settings)
+        except OSError as exc:
+            summary.record_errors.append(f"completion record {record_path(out, shard_id).relative_to(out)} not "
+                                         f"written ({exc}); run the shard again to write it")
+    for msg in summary.record_errors:
+        log.error("shard %d: %s", shard_id, msg)
     print(summary)
     return summary
 
 
-def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardSummary) -> Path:
+def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardSummary,
+                            settings: dict | None = None) -> Path:
+    """Counts and checksums of every file of the shard's samples, and the settings they were
+    rendered with (``verify`` checks both against the files and the dataset card)."""
+    from obman_gen.dataset.card import sha256_file
     from obman_gen.dataset.writer import read_meta
 
-    checksums, reasons = {}, Counter()
+    checksums, file_sums, reasons = {}, {}, Counter()
     attempts = 0
     for i in shard.indices():
-        p = sample_paths(out, shard.split, i)["meta"]
-        checksums[str(i)] = hashlib.sha256(p.read_bytes()).hexdigest()
+        paths = sample_paths(out, shard.split, i)
+        p = paths["meta"]
+        checksums[str(i)] = sha256_file(p)
+        file_sums[str(i)] = {k: sha256_file(v) for k, v in paths.items() if k != "meta" and v.is_file()}
         meta = read_meta(p)
         for r in meta.get("rejected_attempts", []):
             reasons[r["reason"]] += 1
@@ -197,38 +261,17 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
         "plan_hash": plan_hash(plan), "base_seed": plan["base_seed"],
         "last_run": {"rendered": summary.rendered, "seconds": round(summary.seconds, 2),
                      "render_seconds": round(summary.render_seconds, 2)},
+        "settings": settings,
         "meta_sha256": checksums,
+        "file_sha256": file_sums,
     }
     path = record_path(out, shard.shard)
     write_json(path, rec)
     return path
 
 
-def _prepare_dataset_dir(cfg: Config, out: Path, plan: dict) -> None:
-    """Dataset-level files every shard agrees on: hand model, card, resolved config (idempotent)."""
-    from obman_gen import __version__
-    from obman_gen.cli import export_hand
-    from obman_gen.config import write_resolved_config
-
-    out.mkdir(parents=True, exist_ok=True)
-    if not (out / "hand_model").is_dir():
-        export_hand(cfg, out / "hand_model")
-    card = out / "dataset_card.json"
-    if card.is_file():
-        from render.plan import check_dataset_plan
-
-        check_dataset_plan(json.loads(card.read_text()), plan, card)
-    else:
-        import platform
-        from importlib.metadata import version
-
-        # bpy's version from its metadata: importing bpy here would put its script folders on
-        # sys.path, which spawned workers inherit (and then cannot import bpy).
-        write_json(card, {
-            "format": "ObMan layout (obman-gen)", "obman_gen_version": __version__, "bpy": version("bpy"),
-            "python": platform.python_version(), "base_seed": cfg.seed, "plan": {k: plan[k] for k in ("counts", "shard_size")},
-            "plan_hash": plan_hash(plan), "hand": cfg.hand.side,
-            "camera": {"width": cfg.render.width, "height": cfg.render.height, "focal_px": 480.0 * cfg.render.width / 256},
-            "documentation": "docs/dataset_format.md in the obman-gen repository",
-        })
-        write_resolved_config(cfg, out)
+def _prepare_dataset_dir(cfg: Config, out: Path, plan: dict) -> dict:
+    """Dataset-level files every shard agrees on: hand model, card, resolved config (see
+    :mod:`obman_gen.dataset.card`); a shard whose settings disagree with the dataset stops here.
+    Returns this run's dataset settings."""
+    return prepare_dataset(cfg, out, plan)

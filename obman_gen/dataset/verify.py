@@ -1,21 +1,31 @@
 """``obman-gen verify``: check a dataset against the ObMan contract and its own records.
 
-Checks per sample: every file present and decodable; meta keys; coords_2d equals the
-projection of coords_3d; label values allowed; 8-bit depth decodes to the EXR depth
-within quantisation; visibility thresholds; the MANO pose reproduces verts_3d; the
-object model transforms into the camera. Per shard: completion record, counts and
-meta checksums. Returns a list of problems (empty = valid).
+Checks per sample: every file present and decodable (JPEGs strictly: libjpeg only warns
+on a truncated or damaged file); image sizes and intrinsics those of the dataset card;
+meta keys; coords_2d equals the projection of coords_3d; label values allowed; 8-bit depth
+decodes to the EXR depth within quantisation; visibility thresholds; the MANO pose
+reproduces verts_3d; the object model transforms into the camera (within a tolerance that
+grows as pixels get coarser). Per dataset: the card, and the files it records by sha256
+(hand model, resolved configuration). Per shard: completion record, settings, counts and
+checksums. Every file is checked and every bad one named; nothing aborts the run.
+Returns a list of problems (empty = valid).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import json
+import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Iterator
 
 import cv2
 import numpy as np
 
+from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences
 from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.layout import SPLITS, sample_paths
 from obman_gen.dataset.meta import REQUIRED_META_KEYS
@@ -23,6 +33,9 @@ from obman_gen.dataset.writer import read_meta
 
 ALLOWED_LABELS = set(range(0, 25)) | {100}
 HAND_LABELS = {21, 22, 23, 24}
+SAMPLE_NAME = re.compile(r"^\d{8}\.pkl$")
+#: ObMan's resolution: the pixel tolerances below are stated at it and scale with coarser images.
+REFERENCE_WIDTH = 256
 
 
 @dataclass
@@ -35,14 +48,117 @@ class VerifyReport:
         return not self.problems
 
 
+@dataclass
+class Expected:
+    """What the dataset card says every sample shares (None: not recorded, not checked)."""
+    width: int | None = None
+    height: int | None = None
+    focal: float | None = None
+    min_hand: int = 100
+    min_ratio: float = 0.4
+
+
+class FileProblem(Exception):
+    """A file that cannot be read or decoded, with its path."""
+
+    def __init__(self, path: Path, why: str):
+        super().__init__(f"{path}: {why}")
+        self.path = path
+
+
+@contextlib.contextmanager
+def _blame(path: Path) -> Iterator[None]:
+    """Turn any failure reading ``path`` into a FileProblem that names it."""
+    try:
+        yield
+    except FileProblem:
+        raise
+    except Exception as exc:
+        raise FileProblem(path, f"unreadable ({type(exc).__name__}: {exc})") from exc
+
+
+def check_jpeg(data: bytes) -> str | None:
+    """Why ``data`` is not a complete, undamaged JPEG (None if it is). A strict decode catches
+    truncation; the marker walk catches damage libjpeg only warns about (a stray marker in the
+    entropy-coded data, a missing end-of-image marker, bytes after it)."""
+    from PIL import Image
+
+    if data[:2] != b"\xff\xd8":
+        return "not a JPEG (no start-of-image marker)"
+    if data[-2:] != b"\xff\xd9":
+        return "truncated (no end-of-image marker)"
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
+    except Exception as exc:
+        return f"does not decode ({exc})"
+    pos, n = 2, len(data)
+    while pos < n:
+        if data[pos] != 0xFF:
+            return f"damaged (no marker at byte {pos})"
+        marker = data[pos + 1] if pos + 1 < n else -1
+        if marker == 0xFF:  # fill byte
+            pos += 1
+            continue
+        if marker == 0xD9:
+            return None if pos + 2 == n else f"damaged ({n - pos - 2} bytes after the end-of-image marker)"
+        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+            pos += 2
+            continue
+        if pos + 4 > n:
+            return "truncated (inside a marker segment)"
+        pos += 2 + int.from_bytes(data[pos + 2:pos + 4], "big")
+        if marker == 0xDA:  # entropy-coded data: 0xFF is followed by 0x00 (stuffing) or a restart marker
+            while True:
+                pos = data.find(b"\xff", pos)
+                if pos < 0 or pos + 1 >= n:
+                    return "truncated (inside the entropy-coded data)"
+                nxt = data[pos + 1]
+                if nxt == 0x00 or 0xD0 <= nxt <= 0xD7 or nxt == 0xFF:
+                    pos += 2 if nxt != 0xFF else 1
+                    continue
+                if nxt not in (0xD9, 0xC4, 0xDA, 0xDB, 0xDC, 0xDD) and not 0xE0 <= nxt <= 0xEF and nxt != 0xFE:
+                    return f"damaged (marker 0x{nxt:02X} inside the image data at byte {pos})"
+                break
+    return "truncated (no end-of-image marker)"
+
+
+def _read_image(path: Path) -> np.ndarray:
+    """The image as ``cv2.imread(path, 1)`` returns it, or FileProblem naming what is wrong."""
+    with _blame(path):
+        data = path.read_bytes()
+    if path.suffix.lower() in (".jpg", ".jpeg"):
+        why = check_jpeg(data)
+        if why:
+            raise FileProblem(path, why)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise FileProblem(path, "does not decode")
+    return img
+
+
 def _read_exr(path: Path) -> dict[str, np.ndarray]:
     import OpenEXR
 
     return {k: v.pixels for k, v in OpenEXR.File(str(path)).channels().items()}
 
 
+def object_tolerance_px(width: int) -> int:
+    """How far (px) a vertex of the object model may project from the object's pixels: one pixel
+    at ObMan's 256 px, more on coarser images, where thin parts cover no pixel centre at all."""
+    return max(1, math.ceil(REFERENCE_WIDTH / 2 / max(width, 1)))
+
+
+def depth_segm_tolerance(width: int) -> float:
+    """Share of pixels on which the depth and segmentation foregrounds may disagree: a band along
+    the silhouettes, which is a larger share of a coarser image."""
+    return 0.01 * max(1.0, REFERENCE_WIDTH / max(width, 1))
+
+
 def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int = 100,
-                  min_ratio: float = 0.4) -> list[str]:
+                  min_ratio: float = 0.4, expected: Expected | None = None) -> list[str]:
+    expected = expected or Expected(min_hand=min_hand, min_ratio=min_ratio)
+    min_hand, min_ratio = expected.min_hand, expected.min_ratio
     p = sample_paths(root, split, index)
     where = f"{split}/{index:08d}"
     probs = [f"{where}: missing {k} ({v})" for k, v in p.items() if not v.is_file()]
@@ -51,7 +167,9 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     try:
         meta = read_meta(p["meta"])
     except Exception as exc:
-        return [f"{where}: meta unreadable ({exc})"]
+        return [f"{where}: meta {p['meta']} unreadable ({type(exc).__name__}: {exc})"]
+    if not isinstance(meta, dict):
+        return [f"{where}: meta {p['meta']} holds a {type(meta).__name__}, not a dict"]
     missing = [k for k in REQUIRED_META_KEYS if k not in meta]
     if missing:
         probs.append(f"{where}: meta lacks {missing}")
@@ -63,11 +181,25 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     err = np.abs(uv - np.asarray(meta["coords_2d"], dtype=np.float64)).max()
     if err > 1e-3:
         probs.append(f"{where}: coords_2d differs from the projection of coords_3d by {err:.4f} px")
-    segm = cv2.imread(str(p["segm"]), cv2.IMREAD_COLOR)
-    depth = cv2.imread(str(p["depth"]), cv2.IMREAD_COLOR)
-    rgbs = [cv2.imread(str(p[k]), cv2.IMREAD_COLOR) for k in ("rgb", "rgb_hand", "rgb_obj")]
-    if segm is None or depth is None or any(x is None for x in rgbs):
-        return probs + [f"{where}: an image does not decode"]
+    imgs: dict[str, np.ndarray] = {}
+    for key in ("segm", "depth", "rgb", "rgb_hand", "rgb_obj"):
+        try:
+            imgs[key] = _read_image(p[key])
+        except FileProblem as exc:
+            probs.append(f"{where}: {exc}")
+    if len(imgs) < 5:
+        return probs
+    sizes = {k: v.shape[:2] for k, v in imgs.items()}
+    if len(set(sizes.values())) > 1:
+        return probs + [f"{where}: images differ in size ({', '.join(f'{k} {w}x{h}' for k, (h, w) in sizes.items())})"]
+    hgt, wid = sizes["segm"]
+    if expected.width is not None and (wid, hgt) != (expected.width, expected.height):
+        return probs + [f"{where}: {wid}x{hgt} images in a {expected.width}x{expected.height} dataset ({CARD})"]
+    if expected.focal is not None and not np.allclose(K[[0, 1, 0, 1], [0, 1, 2, 2]],
+                                                      [expected.focal, expected.focal, wid / 2, hgt / 2], atol=1e-3):
+        probs.append(f"{where}: cam_intr (focal {K[0, 0]:g}, centre {K[0, 2]:g},{K[1, 2]:g}) is not the dataset's "
+                     f"camera (focal {expected.focal:g}, centre {wid / 2:g},{hgt / 2:g}; {CARD})")
+    segm, depth = imgs["segm"], imgs["depth"]
     bad = set(np.unique(segm).tolist()) - ALLOWED_LABELS
     if bad:
         probs.append(f"{where}: segmentation has labels outside the ObMan set: {sorted(bad)}")
@@ -83,12 +215,27 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         probs.append(f"{where}: {n_hand} hand pixels < {min_hand}")
     if ratio < min_ratio - 1e-9:
         probs.append(f"{where}: object visibility {ratio:.2f} < {min_ratio}")
-    exr = _read_exr(p["depth_exr"])
+    try:
+        with _blame(p["depth_exr"]):
+            exr = _read_exr(p["depth_exr"])
+            exr = {view: np.asarray(exr[view]) for view in ("HO", "H", "O")}
+            if any(v.shape != (hgt, wid) for v in exr.values()):
+                raise ValueError(f"channels of {next(iter(exr.values())).shape}, the images are {(hgt, wid)}")
+    except FileProblem as exc:
+        probs.append(f"{where}: {exc}")
+        exr = None
+    band = depth_segm_tolerance(wid)
     for c, (view, prefix) in enumerate(zip(("HO", "H", "O"), ("", "hand_", "obj_"))):
         d8 = depth[..., c]
         fg = d8 > 0
         if fg.any() and d8.max() != 255:
             probs.append(f"{where}: depth channel {c} maximum is {d8.max()}, consumers require 255")
+        seg_fg = segm[..., c] > 0
+        if (seg_fg != fg).mean() > band:
+            probs.append(f"{where}: depth {view} foreground disagrees with the segmentation on "
+                         f"{100 * (seg_fg != fg).mean():.1f}% of pixels")
+        if exr is None:
+            continue
         dec = decode_depth8(d8, meta[f"{prefix}depth_min"], meta[f"{prefix}depth_max"])
         ref = exr[view]
         if ((ref > 0) != fg).any():
@@ -97,10 +244,6 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         if fg.any() and np.abs(dec[fg] - ref[fg]).max() > span / 254 * 0.51 + 1e-6:
             probs.append(f"{where}: depth {view}: 8-bit decode differs from the EXR by "
                          f"{np.abs(dec[fg] - ref[fg]).max() * 1e3:.2f} mm")
-        seg_fg = segm[..., c] > 0
-        if (seg_fg != fg).mean() > 0.01:
-            probs.append(f"{where}: depth {view} foreground disagrees with the segmentation on "
-                         f"{100 * (seg_fg != fg).mean():.1f}% of pixels")
     if hand is not None:
         out = hand.forward(pose=np.asarray(meta["hand_pose"], np.float64)[None],
                            trans=np.asarray(meta["hand_trans"], np.float64)[None])
@@ -112,33 +255,91 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         probs.append(f"{where}: object model {obj_pkl} missing")
         return probs
     # The object model, moved by affine_transform, must project onto the object's pixels in O.
-    with open(obj_pkl, "rb") as fh:
+    with _blame(obj_pkl), open(obj_pkl, "rb") as fh:
         import pickle
 
         v = pickle.load(fh, encoding="latin1")["vertices"].astype(np.float64)
     A = np.asarray(meta["affine_transform"], np.float64)
     cam = (v @ A[:3, :3].T + A[:3, 3]) * np.array([1.0, -1.0, -1.0])
     pix = cam @ K.T
-    pix = np.rint(pix[:, :2] / pix[:, 2:]).astype(int)
-    hgt, wid = o.shape
+    # Pixel i spans [i, i+1) in the projection's (edge) convention: the vertex lies in floor(uv).
+    pix = np.floor(pix[:, :2] / pix[:, 2:]).astype(int)
     inside = (pix[:, 0] >= 0) & (pix[:, 0] < wid) & (pix[:, 1] >= 0) & (pix[:, 1] < hgt)
-    mask = cv2.dilate((o == 100).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    r = object_tolerance_px(wid)
+    mask = cv2.dilate((o == 100).astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
     on = mask[pix[inside, 1], pix[inside, 0]].mean() if inside.any() else 0.0
     if on < 0.95:
         probs.append(f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
-                     f"the object's pixels")
+                     f"the object's pixels (within {r} px)")
     return probs
 
 
-def _thresholds(root: Path) -> tuple[int, float]:
-    """The visibility thresholds the dataset was rendered with (its resolved config), else ObMan's."""
-    import tomllib
+def _expected(root: Path, card: dict[str, Any] | None) -> Expected:
+    """The card's camera and the visibility thresholds the dataset was rendered with (the card's
+    settings, else its resolved config, else ObMan's)."""
+    exp = Expected()
+    r: dict[str, Any] = {}
+    if card is not None:
+        cam = card.get("camera") or {}
+        with contextlib.suppress(TypeError, ValueError, KeyError):
+            exp.width, exp.height, exp.focal = int(cam["width"]), int(cam["height"]), float(cam["focal_px"])
+        r = ((card.get("settings") or {}).get("render")) or {}
+    if not r:
+        import tomllib
 
-    cfg_path = root / "config.resolved.toml"
-    if cfg_path.is_file():
-        r = tomllib.loads(cfg_path.read_text()).get("render", {})
-        return int(r.get("min_hand_pixels", 100)), float(r.get("min_obj_visibility", 0.4))
-    return 100, 0.4
+        with contextlib.suppress(OSError, ValueError, tomllib.TOMLDecodeError):
+            r = tomllib.loads((root / "config.resolved.toml").read_text()).get("render", {})
+    with contextlib.suppress(TypeError, ValueError):
+        exp.min_hand, exp.min_ratio = int(r.get("min_hand_pixels", 100)), float(r.get("min_obj_visibility", 0.4))
+    return exp
+
+
+def _sample_indices(meta_dir: Path, split: str, problems: list[str]) -> list[int]:
+    """Sample indices from the names in ``meta/``; any other file there is named as a problem
+    (readers list meta/ to find samples). In-flight temporaries of a writer are skipped."""
+    idx = []
+    for p in sorted(meta_dir.iterdir()):
+        if p.name.startswith(".") and p.name.endswith(".tmp"):
+            continue
+        if SAMPLE_NAME.match(p.name) and p.is_file():
+            idx.append(int(p.name[:8]))
+        else:
+            problems.append(f"{split}/meta/{p.name}: not a sample (readers take every .pkl here for one); remove it")
+    return idx
+
+
+def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None) -> list[str]:
+    name = rec_path.name
+    try:
+        rec = json.loads(rec_path.read_text())
+        split, n, sums = rec["split"], int(rec["n_samples"]), rec["meta_sha256"]
+        if split not in SPLITS or not isinstance(sums, dict):
+            raise ValueError(f"split {split!r}, meta_sha256 a {type(sums).__name__}")
+        items = [(int(i), str(sha)) for i, sha in sums.items()]
+    except Exception as exc:
+        return [f"shards/{name}: unreadable completion record ({type(exc).__name__}: {exc}); "
+                f"delete it and run the shard again to rewrite it"]
+    probs = []
+    if card is not None and rec.get("settings") is not None and card.get("settings") is not None:
+        diff = settings_differences(card["settings"], rec["settings"])
+        if diff:
+            probs.append(f"shards/{name}: rendered with other settings than the dataset ({'; '.join(diff)})")
+    file_sums = rec.get("file_sha256") if isinstance(rec.get("file_sha256"), dict) else {}
+    for i, sha in items:
+        paths = sample_paths(root, split, i)
+        wanted = {"meta": sha, **(file_sums.get(str(i)) or {})}
+        for key, want in wanted.items():
+            fp = paths.get(key)
+            try:
+                ok = fp is not None and hashlib.sha256(fp.read_bytes()).hexdigest() == want
+            except OSError:
+                ok = False
+            if not ok:
+                rel = fp.relative_to(root) if fp is not None else key
+                probs.append(f"shards/{name}: {rel} of sample {split}/{i:08d} missing or changed since the shard completed")
+    if len(items) != n:
+        probs.append(f"shards/{name}: records {len(items)} checksums for {n} samples")
+    return probs
 
 
 def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyReport:
@@ -147,28 +348,33 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
     if not root.is_dir():
         rep.problems.append(f"{root}: not a dataset folder")
         return rep
-    min_hand, min_ratio = _thresholds(root)
-    if not (root / "hand_model").is_dir():
-        rep.problems.append(f"{root}: hand_model/ missing")
+    card = None
+    try:
+        card = read_card(root)
+        rep.problems += check_files(root, card)
+    except DatasetError as exc:
+        rep.problems.append(str(exc))
+    hand_dir = root / "hand_model"
+    if not hand_dir.is_dir() or not any(p.is_file() for p in hand_dir.iterdir()):
+        rep.problems.append(f"{hand_dir}: missing or empty")
+    exp = _expected(root, card)
     for split in SPLITS:
         meta_dir = root / split / "meta"
         if not meta_dir.is_dir():
             continue
-        names = sorted(meta_dir.glob("*.pkl"))
-        idx = [int(p.stem) for p in names]
+        idx = _sample_indices(meta_dir, split, rep.problems)
         rep.samples[split] = len(idx)
         if idx and idx != list(range(len(idx))):
             rep.problems.append(f"{split}: sample indices are not dense 0..{len(idx) - 1}")
         for k, i in enumerate(idx):
             if k % check_every == 0:
-                rep.problems += verify_sample(root, split, i, hand, min_hand, min_ratio)
-    for rec_path in sorted((root / "shards").glob("shard_*[0-9].json")):
-        rec = json.loads(rec_path.read_text())
-        for i_str, sha in rec["meta_sha256"].items():
-            mp = sample_paths(root, rec["split"], int(i_str))["meta"]
-            if not mp.is_file() or hashlib.sha256(mp.read_bytes()).hexdigest() != sha:
-                rep.problems.append(f"{rec_path.name}: sample {rec['split']}/{int(i_str):08d} missing or changed "
-                                    f"since the shard completed")
-        if len(rec["meta_sha256"]) != rec["n_samples"]:
-            rep.problems.append(f"{rec_path.name}: records {len(rec['meta_sha256'])} checksums for {rec['n_samples']} samples")
+                try:
+                    rep.problems += verify_sample(root, split, i, hand, expected=exp)
+                except FileProblem as exc:
+                    rep.problems.append(f"{split}/{i:08d}: {exc}")
+                except Exception as exc:  # a damaged value in one sample must not hide the others
+                    rep.problems.append(f"{split}/{i:08d}: could not be checked ({type(exc).__name__}: {exc})")
+    shards = root / "shards"
+    for rec_path in sorted(shards.glob("shard_*[0-9].json")) if shards.is_dir() else []:
+        rep.problems += _check_record(root, rec_path, card)
     return rep

@@ -1,0 +1,208 @@
+"""Dataset-level files: the hand model, the resolved configuration and the dataset card.
+
+The card describes what was rendered: the plan, the settings every sample of the dataset
+shares (:func:`dataset_settings`) and the sha256 of every other dataset-level file. It is
+written last, so its presence means the dataset-level files are complete; ``verify`` and
+every later shard check the files against it.
+
+While the dataset holds no sample yet, a run (re)writes all of them with its own settings
+(a fixed rerun after a failed start must not inherit the failed run's card). Once samples
+exist, a run whose settings disagree with the card is refused before it renders anything.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import platform
+from pathlib import Path
+from typing import Any
+
+from obman_gen import __version__
+from obman_gen.atomic import write_bytes, write_json, write_text
+from obman_gen.dataset.layout import SPLITS
+from obman_gen.locks import file_lock
+
+log = logging.getLogger(__name__)
+
+CARD = "dataset_card.json"
+RESOLVED_CONFIG = "config.resolved.toml"
+HAND_DIR = "hand_model"
+#: Render settings that change how a run executes, not what it renders (nor are they in the plan's hash).
+EXECUTION_ONLY = ("device", "threads", "recycle_every", "n_train", "n_val", "n_test", "shard_size")
+
+
+class DatasetError(RuntimeError):
+    """The dataset folder disagrees with the configuration, or its dataset-level files are damaged."""
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _hand_models(cfg) -> dict[str, Any]:
+    from obman_gen.hand import load_hand_model
+
+    return {side: load_hand_model(side, mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None)
+            for side in ("right", "left")}
+
+
+def dataset_settings(cfg, hands: dict[str, Any]) -> dict[str, Any]:
+    """What every sample of one dataset shares: a shard rendered otherwise does not belong in it."""
+    render = {k: v for k, v in cfg.to_dict()["render"].items() if k not in EXECUTION_ONLY}
+    return {"seed": cfg.seed, "hand_side": cfg.hand.side,
+            "hand_model_sha256": {side: m.sha256 for side, m in hands.items()}, "render": render}
+
+
+def settings_differences(recorded: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> list[str]:
+    """'key: recorded -> wanted' for every setting that differs (nested keys dotted)."""
+    out = []
+    for key in sorted(set(recorded) | set(wanted)):
+        a, b = recorded.get(key, "<unset>"), wanted.get(key, "<unset>")
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += settings_differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}: {a!r} -> {b!r}")
+    return out
+
+
+def export_hand_files(hands: dict[str, Any], out_dir: Path) -> None:
+    """The hand model files in use (both sides) in MANO format, each written atomically."""
+    for side, model in hands.items():
+        name = f"{'MANO' if model.source == 'mano' else 'EMBEDDED'}_{side.upper()}.pkl"
+        if model.source == "mano":  # licensed files are referenced, not copied
+            write_text(out_dir / f"{name}.source.txt", f"{model.path}\nsha256 {model.sha256}\n")
+        else:  # byte-identical, so the checksum recorded by grasps and datasets matches
+            write_bytes(out_dir / name, Path(model.path).read_bytes())
+
+
+def has_samples(out: Path) -> bool:
+    """Whether any sample (or shard record) exists: the card then describes rendered data."""
+    if any((out / "shards").glob("shard_*[0-9].json")):
+        return True
+    return any(next((out / s / "meta").glob("*.pkl"), None) is not None for s in SPLITS)
+
+
+def read_card(out: Path) -> dict[str, Any]:
+    """The card, or DatasetError naming it when it is missing or unreadable."""
+    path = out / CARD
+    try:
+        card = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing (the dataset-level files were never completed)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(card, dict):
+        raise DatasetError(f"{path}: not a dataset card (a JSON object)")
+    return card
+
+
+def check_files(out: Path, card: dict[str, Any]) -> list[str]:
+    """A problem for every dataset-level file that is missing or differs from the card's checksum."""
+    files = card.get("files")
+    if not isinstance(files, dict) or not files:
+        return [f"{out / CARD}: records no dataset-level files (written by an older obman-gen?)"]
+    probs = []
+    for rel, sha in sorted(files.items()):
+        p = out / rel
+        try:
+            got = sha256_file(p)
+        except FileNotFoundError:
+            probs.append(f"{p}: missing (recorded in {CARD})")
+            continue
+        except OSError as exc:
+            probs.append(f"{p}: unreadable ({exc})")
+            continue
+        if got != sha:
+            probs.append(f"{p}: incomplete or changed (sha256 {got[:12]}…, {CARD} records {str(sha)[:12]}…)")
+    hand = out / HAND_DIR
+    if not any(str(rel).startswith(f"{HAND_DIR}/") for rel in files):
+        probs.append(f"{hand}: the card records no hand model file")
+    return probs
+
+
+def _write_fresh(cfg, out: Path, plan: dict, hands: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any]:
+    from importlib.metadata import version
+
+    from obman_gen.config import write_resolved_config
+    from render.plan import plan_hash
+
+    (out / CARD).unlink(missing_ok=True)  # until the card is rewritten, the folder reads as unfinished
+    export_hand_files(hands, out / HAND_DIR)
+    write_resolved_config(cfg, out)
+    files = {str(p.relative_to(out)): sha256_file(p) for p in sorted((out / HAND_DIR).iterdir())
+             if p.is_file() and not p.name.startswith(".")}
+    files[RESOLVED_CONFIG] = sha256_file(out / RESOLVED_CONFIG)
+    card = {
+        # bpy's version from its metadata: importing bpy here would put its script folders on
+        # sys.path, which spawned workers inherit (and then cannot import bpy).
+        "format": "ObMan layout (obman-gen)", "obman_gen_version": __version__, "bpy": version("bpy"),
+        "python": platform.python_version(), "base_seed": cfg.seed,
+        "plan": {k: plan[k] for k in ("counts", "shard_size")}, "plan_hash": plan_hash(plan), "hand": cfg.hand.side,
+        "camera": {"width": cfg.render.width, "height": cfg.render.height, "focal_px": 480.0 * cfg.render.width / 256},
+        "settings": settings, "files": files,
+        "documentation": "docs/dataset_format.md in the obman-gen repository",
+    }
+    write_json(out / CARD, card)
+    return card
+
+
+def prepare_dataset(cfg, out: Path, plan: dict) -> dict[str, Any]:
+    """Make the dataset-level files of ``out`` complete and in agreement with ``cfg``; return this
+    run's :func:`dataset_settings` (what a shard record states it was rendered with).
+
+    Raises DatasetError (before anything is rendered) when samples exist that were rendered with
+    other settings, PlanError when they were planned otherwise. Serialised across processes.
+    """
+    from render.plan import check_dataset_plan
+
+    out.mkdir(parents=True, exist_ok=True)
+    hands = _hand_models(cfg)
+    settings = dataset_settings(cfg, hands)
+    with file_lock(out / ".dataset.lock"):
+        if not has_samples(out):
+            _write_fresh(cfg, out, plan, hands, settings)
+            return settings
+        try:
+            card = read_card(out)
+        except DatasetError as exc:
+            # Samples but no card: the folder predates cards or lost it; record this run's settings.
+            log.warning("%s; writing a new card with this configuration's settings", exc)
+            _write_fresh(cfg, out, plan, hands, settings)
+            return settings
+        check_dataset_plan(card, plan, out / CARD)
+        if "settings" in card:
+            diff = settings_differences(card["settings"], settings)
+            if diff:
+                raise DatasetError(
+                    f"{out}: this dataset was rendered with other settings than the configuration's "
+                    f"({'; '.join(diff)}); restore them, or render into a new paths.out_dir")
+        if check_files(out, card):
+            _repair(cfg, out, card, hands)
+        return settings
+
+
+def _repair(cfg, out: Path, card: dict[str, Any], hands: dict[str, Any]) -> None:
+    """Rewrite damaged dataset-level files (a run that stopped on a full disk, say); they must
+    reproduce the card's checksums (the settings agree, so the hand files are the same)."""
+    from obman_gen.config import write_resolved_config
+
+    files = dict(card.get("files") or {})
+    export_hand_files(hands, out / HAND_DIR)
+    cfg_path = out / RESOLVED_CONFIG
+    if RESOLVED_CONFIG not in files or not cfg_path.is_file() or sha256_file(cfg_path) != files[RESOLVED_CONFIG]:
+        write_resolved_config(cfg, out)  # same dataset settings; execution-only keys may differ
+        files[RESOLVED_CONFIG] = sha256_file(cfg_path)
+    for p in sorted((out / HAND_DIR).iterdir()):
+        if p.is_file() and not p.name.startswith("."):
+            files.setdefault(str(p.relative_to(out)), sha256_file(p))
+    card = {**card, "files": files}
+    left = check_files(out, card)
+    if left:
+        raise DatasetError(f"{out}: dataset-level files cannot be restored: {'; '.join(left)}")
+    write_json(out / CARD, card)
+    log.warning("%s: restored damaged dataset-level files", out)
