@@ -165,7 +165,8 @@ def prepare_dataset(cfg, out: Path, plan: dict) -> dict[str, Any]:
     settings = dataset_settings(cfg, hands)
     with file_lock(out / ".dataset.lock"):
         if not has_samples(out):
-            _write_fresh(cfg, out, plan, hands, settings)
+            if not _up_to_date(out, plan, settings):
+                _write_fresh(cfg, out, plan, hands, settings)
             return settings
         try:
             card = read_card(out)
@@ -184,6 +185,18 @@ def prepare_dataset(cfg, out: Path, plan: dict) -> dict[str, Any]:
         if check_files(out, card):
             _repair(cfg, out, card, hands)
         return settings
+
+
+def _up_to_date(out: Path, plan: dict, settings: dict[str, Any]) -> bool:
+    """Whether the card is this run's (plan and settings) and its files are intact: nothing to write."""
+    from render.plan import plan_hash
+
+    try:
+        card = read_card(out)
+    except DatasetError:
+        return False
+    return (card.get("plan_hash") == plan_hash(plan) and card.get("settings") == settings
+            and not check_files(out, card))
 
 
 def _repair(cfg, out: Path, card: dict[str, Any], hands: dict[str, Any]) -> None:
