@@ -165,7 +165,7 @@ def test_kill_9_of_render_takes_its_worker_with_it(planned, tmp_path):
     from procs import worker_pids
 
     out = tmp_path / "ds"
-    n = 12
+    n = 40  # far more than rendered before the kill: an orphan would go on for a minute
     proc = subprocess.Popen(_cli(planned, out, n, ("render.recycle_every=100",)), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     workers: list[int] = []
