@@ -232,3 +232,16 @@ def test_shard_with_other_settings_is_refused_before_rendering(tmp_path):
         render_shard(cfg96, 1, progress=False, in_process=True)
     assert (out / "dataset_card.json").read_bytes() == card_before
     assert not sample_paths(out, "train", 2)["meta"].exists()
+
+
+def test_next_run_restores_damaged_dataset_files(tmp_path):
+    """Samples exist, a hand file was left half written: the next shard's preparation rewrites it."""
+    out = _dataset(tmp_path)
+    files = {p: p.read_bytes() for p in (out / "hand_model").iterdir() if p.is_file()}
+    victim = sorted(files)[-1]
+    victim.write_bytes(files[victim][:1000])
+    cfg = _cfg(out)
+    _prepare_dataset_dir(cfg, out, plan_from_config(cfg))  # skipped the export: the folder existed
+    assert victim.read_bytes() == files[victim]
+    rep = verify_dataset(out)
+    assert rep.ok, rep.problems
