@@ -13,7 +13,6 @@ Returns a list of problems (empty = valid).
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import json
 import math
@@ -25,7 +24,7 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
-from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences
+from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences, sha256_file
 from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.layout import SPLITS, sample_paths
 from obman_gen.dataset.meta import REQUIRED_META_KEYS
@@ -331,12 +330,13 @@ def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None) -> li
         for key, want in wanted.items():
             fp = paths.get(key)
             try:
-                ok = fp is not None and hashlib.sha256(fp.read_bytes()).hexdigest() == want
+                ok = fp is not None and sha256_file(fp) == want
             except OSError:
                 ok = False
             if not ok:
                 rel = fp.relative_to(root) if fp is not None else key
-                probs.append(f"shards/{name}: {rel} of sample {split}/{i:08d} missing or changed since the shard completed")
+                probs.append(f"shards/{name}: {rel} of sample {split}/{i:08d} missing or changed since the shard "
+                             f"completed")
     if len(items) != n:
         probs.append(f"shards/{name}: records {len(items)} checksums for {n} samples")
     return probs
