@@ -96,7 +96,12 @@ class _QuotaDisk:
 def small_disk(tmp_path, monkeypatch):
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(mnt)], capture_output=True).returncode:
+    try:
+        mounted = not subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64m", "tmpfs", str(mnt)],
+                                     capture_output=True).returncode
+    except OSError:  # no mount(8)
+        mounted = False
+    if not mounted:
         yield _QuotaDisk(mnt, monkeypatch)
         return
     try:
