@@ -29,27 +29,6 @@ def cmd_config(cfg: Config, args: argparse.Namespace) -> int:
     return 0
 
 
-def export_hand(cfg: Config, out_dir: Path) -> dict[str, Path]:
-    """Write the hand model files in use (both sides) in MANO format under ``out_dir``."""
-    written = {}
-    for side in ("right", "left"):
-        model = _hand(cfg, side)
-        name = f"{'MANO' if model.source == 'mano' else 'EMBEDDED'}_{side.upper()}.pkl"
-        if model.source == "mano":
-            # Licensed files are referenced, not copied: record where they are.
-            (out_dir).mkdir(parents=True, exist_ok=True)
-            (out_dir / f"{name}.source.txt").write_text(f"{model.path}\nsha256 {model.sha256}\n")
-            written[side] = Path(model.path)
-        else:
-            # The shipped file's content, byte for byte, as a plain MANO-format pickle.
-            from obman_gen.assets import embedded_hand_bytes
-            from obman_gen.atomic import write_bytes
-
-            write_bytes(out_dir / name, embedded_hand_bytes(side))
-            written[side] = out_dir / name
-    return written
-
-
 def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.rebuild:  # maintainers: regenerate the shipped embedded hand and body
@@ -62,8 +41,11 @@ def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
         print(f"embedded assets {manifest['version']}: " + ", ".join(
             f"{name} ({e['vertices']} vertices, sha256 {e['sha256'][:12]})" for name, e in manifest["files"].items()))
         return 0
+    from obman_gen.dataset.card import hand_models
+    from obman_gen.hand.export import export_hand_files
+
     out = Path(args.out or Path(cfg.paths.assets_dir) / "hand_model")
-    written = export_hand(cfg, out)
+    written = export_hand_files(hand_models(cfg), out)
     model = _hand(cfg)
     print(f"hand: {model.source} ({', '.join(str(p) for p in written.values())}); "
           f"{model.n_verts} vertices, {len(model.faces)} faces; {time.perf_counter() - t0:.1f} s")
@@ -73,7 +55,10 @@ def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
 def build_assets(cfg: Config, manifests_dir: Path, assets_dir: Path, per_category: int | None = None):
     from obman_gen.objects.manifest import build_object_manifest
 
-    export_hand(cfg, assets_dir / "hand_model")
+    from obman_gen.dataset.card import hand_models
+    from obman_gen.hand.export import export_hand_files
+
+    export_hand_files(hand_models(cfg), assets_dir / "hand_model")
     summary = build_object_manifest(
         out_dir=manifests_dir,
         mesh_dir=assets_dir / "objects",

@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from obman_gen import __version__
-from obman_gen.atomic import write_bytes, write_json, write_text
+from obman_gen.atomic import write_bytes, write_json
+from obman_gen.hand.export import export_hand_files
 from obman_gen.dataset.layout import SPLITS
 from obman_gen.locks import file_lock
 
@@ -28,6 +29,7 @@ log = logging.getLogger(__name__)
 CARD = "dataset_card.json"
 RESOLVED_CONFIG = "config.resolved.toml"
 HAND_DIR = "hand_model"
+BODY_DIR = "body_model"
 #: Render settings that change how a run executes, not what it renders (nor are they in the plan's hash).
 EXECUTION_ONLY = ("device", "threads", "recycle_every", "n_train", "n_val", "n_test", "shard_size")
 
@@ -44,18 +46,26 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def _hand_models(cfg) -> dict[str, Any]:
+def hand_models(cfg) -> dict[str, Any]:
+    """The hand models (both sides) the configuration selects."""
     from obman_gen.hand import load_hand_model
 
-    return {side: load_hand_model(side, mano_dir=cfg.paths.mano_dir or None, cache_dir=cfg.paths.cache_dir or None)
-            for side in ("right", "left")}
+    return {side: load_hand_model(side, mano_dir=cfg.paths.mano_dir or None) for side in ("right", "left")}
+
+
+def uses_embedded_body(cfg) -> bool:
+    return bool(cfg.render.body) and not cfg.paths.smplh_dir
 
 
 def dataset_settings(cfg, hands: dict[str, Any]) -> dict[str, Any]:
     """What every sample of one dataset shares: a shard rendered otherwise does not belong in it."""
+    from obman_gen.assets import asset_version
+
     render = {k: v for k, v in cfg.to_dict()["render"].items() if k not in EXECUTION_ONLY}
+    embedded = uses_embedded_body(cfg) or any(m.source == "embedded" for m in hands.values())
     return {"seed": cfg.seed, "hand_side": cfg.hand.side,
-            "hand_model_sha256": {side: m.sha256 for side, m in hands.items()}, "render": render}
+            "hand_model_sha256": {side: m.sha256 for side, m in hands.items()},
+            "embedded_assets": asset_version() if embedded else None, "render": render}
 
 
 def settings_differences(recorded: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> list[str]:
@@ -70,14 +80,20 @@ def settings_differences(recorded: dict[str, Any], wanted: dict[str, Any], prefi
     return out
 
 
-def export_hand_files(hands: dict[str, Any], out_dir: Path) -> None:
-    """The hand model files in use (both sides) in MANO format, each written atomically."""
-    for side, model in hands.items():
-        name = f"{'MANO' if model.source == 'mano' else 'EMBEDDED'}_{side.upper()}.pkl"
-        if model.source == "mano":  # licensed files are referenced, not copied
-            write_text(out_dir / f"{name}.source.txt", f"{model.path}\nsha256 {model.sha256}\n")
-        else:  # byte-identical, so the checksum recorded by grasps and datasets matches
-            write_bytes(out_dir / name, Path(model.path).read_bytes())
+def export_model_files(cfg, hands: dict[str, Any], out: Path) -> None:
+    """``hand_model/`` and, when the embedded body is rendered, ``body_model/``: byte-identical
+    to the shipped files (the hand's content), so every machine's dataset carries the same ones."""
+    from obman_gen.assets import BODY_FILE, shipped_bytes
+
+    export_hand_files(hands, out / HAND_DIR)
+    if uses_embedded_body(cfg):
+        write_bytes(out / BODY_DIR / Path(BODY_FILE).name, shipped_bytes(BODY_FILE))
+
+
+def _model_files(out: Path) -> dict[str, str]:
+    """sha256 of every file under ``hand_model/`` and ``body_model/``, by path relative to ``out``."""
+    return {str(p.relative_to(out)): sha256_file(p) for d in (HAND_DIR, BODY_DIR) if (out / d).is_dir()
+            for p in sorted((out / d).iterdir()) if p.is_file() and not p.name.startswith(".")}
 
 
 def has_samples(out: Path) -> bool:
@@ -132,10 +148,9 @@ def _write_fresh(cfg, out: Path, plan: dict, hands: dict[str, Any], settings: di
     from render.plan import plan_hash
 
     (out / CARD).unlink(missing_ok=True)  # until the card is rewritten, the folder reads as unfinished
-    export_hand_files(hands, out / HAND_DIR)
+    export_model_files(cfg, hands, out)
     write_resolved_config(cfg, out)
-    files = {str(p.relative_to(out)): sha256_file(p) for p in sorted((out / HAND_DIR).iterdir())
-             if p.is_file() and not p.name.startswith(".")}
+    files = _model_files(out)
     files[RESOLVED_CONFIG] = sha256_file(out / RESOLVED_CONFIG)
     card = {
         # bpy's version from its metadata: importing bpy here would put its script folders on
@@ -144,7 +159,7 @@ def _write_fresh(cfg, out: Path, plan: dict, hands: dict[str, Any], settings: di
         "python": platform.python_version(), "base_seed": cfg.seed,
         "plan": {k: plan[k] for k in ("counts", "shard_size")}, "plan_hash": plan_hash(plan), "hand": cfg.hand.side,
         "camera": {"width": cfg.render.width, "height": cfg.render.height, "focal_px": 480.0 * cfg.render.width / 256},
-        "settings": settings, "files": files,
+        "embedded_assets": settings["embedded_assets"], "settings": settings, "files": files,
         "documentation": "docs/dataset_format.md in the obman-gen repository",
     }
     write_json(out / CARD, card)
@@ -161,7 +176,7 @@ def prepare_dataset(cfg, out: Path, plan: dict) -> dict[str, Any]:
     from render.plan import check_dataset_plan
 
     out.mkdir(parents=True, exist_ok=True)
-    hands = _hand_models(cfg)
+    hands = hand_models(cfg)
     settings = dataset_settings(cfg, hands)
     with file_lock(out / ".dataset.lock"):
         if not has_samples(out):
@@ -205,14 +220,13 @@ def _repair(cfg, out: Path, card: dict[str, Any], hands: dict[str, Any]) -> None
     from obman_gen.config import write_resolved_config
 
     files = dict(card.get("files") or {})
-    export_hand_files(hands, out / HAND_DIR)
+    export_model_files(cfg, hands, out)
     cfg_path = out / RESOLVED_CONFIG
     if RESOLVED_CONFIG not in files or not cfg_path.is_file() or sha256_file(cfg_path) != files[RESOLVED_CONFIG]:
         write_resolved_config(cfg, out)  # same dataset settings; execution-only keys may differ
         files[RESOLVED_CONFIG] = sha256_file(cfg_path)
-    for p in sorted((out / HAND_DIR).iterdir()):
-        if p.is_file() and not p.name.startswith("."):
-            files.setdefault(str(p.relative_to(out)), sha256_file(p))
+    for rel, sha in _model_files(out).items():
+        files.setdefault(rel, sha)
     card = {**card, "files": files}
     left = check_files(out, card)
     if left:

@@ -255,10 +255,8 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         probs.append(f"{where}: object model {obj_pkl} missing")
         return probs
     # The object model, moved by affine_transform, must project onto the object's pixels in O.
-    with _blame(obj_pkl), open(obj_pkl, "rb") as fh:
-        import pickle
-
-        v = pickle.load(fh, encoding="latin1")["vertices"].astype(np.float64)
+    with _blame(obj_pkl):
+        v = np.asarray(safe_load(obj_pkl)["vertices"], dtype=np.float64)
     A = np.asarray(meta["affine_transform"], np.float64)
     cam = (v @ A[:3, :3].T + A[:3, 3]) * np.array([1.0, -1.0, -1.0])
     pix = cam @ K.T
@@ -343,6 +341,19 @@ def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None) -> li
     return probs
 
 
+def _check_hand_model_files(folder: Path) -> list[str]:
+    """Every hand model file a consumer would load (restricted unpickler, MANO schema)."""
+    from obman_gen.hand.mano_pkl import read_mano_pkl
+
+    probs = []
+    for pkl in sorted(folder.glob("*.pkl")) if folder.is_dir() else []:
+        try:
+            read_mano_pkl(pkl)
+        except Exception as exc:  # noqa: BLE001 - every failure is a problem that names the file
+            probs.append(str(exc))
+    return probs
+
+
 def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyReport:
     root = Path(root)
     rep = VerifyReport()
@@ -358,6 +369,7 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
     hand_dir = root / "hand_model"
     if not hand_dir.is_dir() or not any(p.is_file() for p in hand_dir.iterdir()):
         rep.problems.append(f"{hand_dir}: missing or empty")
+    rep.problems += _check_hand_model_files(hand_dir)
     exp = _expected(root, card)
     for split in SPLITS:
         meta_dir = root / split / "meta"
