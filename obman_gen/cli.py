@@ -188,7 +188,8 @@ def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
     ids = [args.shard] if args.shard is not None else [s.shard for s in shards_of(plan)]
     failed = 0
     for k in ids:
-        failed += len(render_shard(cfg, k, in_process=args.in_process).failed)
+        summary = render_shard(cfg, k, in_process=args.in_process)
+        failed += len(summary.failed) + len(summary.record_errors)  # a record not written is a failure too
     return 1 if failed else 0
 
 

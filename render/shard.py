@@ -27,6 +27,7 @@ from typing import Callable
 from obman_gen.atomic import write_json
 from obman_gen.config import Config
 from obman_gen.dataset.card import prepare_dataset
+from obman_gen.errors import UserError
 from obman_gen.dataset.layout import sample_paths
 from obman_gen.locks import LockBusy, file_lock
 from render.plan import Shard, load_or_create_plan, plan_hash, shards_of
@@ -34,7 +35,7 @@ from render.plan import Shard, load_or_create_plan, plan_hash, shards_of
 log = logging.getLogger(__name__)
 
 
-class ShardError(RuntimeError):
+class ShardError(UserError, RuntimeError):
     pass
 
 

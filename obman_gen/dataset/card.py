@@ -20,6 +20,7 @@ from typing import Any
 
 from obman_gen import __version__
 from obman_gen.atomic import write_bytes, write_json
+from obman_gen.errors import UserError
 from obman_gen.hand.export import export_hand_files
 from obman_gen.dataset.layout import SPLITS
 from obman_gen.locks import file_lock
@@ -34,7 +35,7 @@ BODY_DIR = "body_model"
 EXECUTION_ONLY = ("device", "threads", "recycle_every", "n_train", "n_val", "n_test", "shard_size")
 
 
-class DatasetError(RuntimeError):
+class DatasetError(UserError, RuntimeError):
     """The dataset folder disagrees with the configuration, or its dataset-level files are damaged."""
 
 
