@@ -74,7 +74,12 @@ def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):
     # The body holds the hand: its arm shows in most frames, with SMPL+H part labels.
     assert sum(bool(set(np.unique(sg[..., 0])) & body) for sg in segms) >= 2
     assert (out / "shards" / "shard_0000.json").is_file()
-    assert (out / "hand_model" / "EMBEDDED_RIGHT.pkl").is_file()
+    # The dataset carries the shipped hand and body, byte for byte, whatever machine rendered it.
+    from obman_gen.assets import BODY_FILE, embedded_hand_bytes, shipped_bytes
+
+    for side in ("right", "left"):
+        assert (out / "hand_model" / f"EMBEDDED_{side.upper()}.pkl").read_bytes() == embedded_hand_bytes(side)
+    assert (out / "body_model" / "EMBEDDED_BODY.npz").read_bytes() == shipped_bytes(BODY_FILE)
     assert (out / meta["obj_path"]).is_file() and (out / meta["obj_path"]).parent.joinpath("surface_points.pkl").is_file()
 
 
@@ -219,6 +224,7 @@ def test_body_switch_off_renders_hand_and_object_alone(planned, tmp_path):
         segm = cv2.imread(str(sample_paths(out, "train", i)["segm"]))
         assert set(np.unique(segm)) <= {0, 22, 24, 100}
         assert read_meta(sample_paths(out, "train", i)["meta"])["body_tex"] is None
+    assert not (out / "body_model").exists()  # no body rendered, none carried
 
 
 def test_mocap_poses_drive_the_body(planned, tmp_path):
