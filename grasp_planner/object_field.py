@@ -6,6 +6,13 @@ against dense surface samples (with face normals) in a KD-tree, taking the offse
 along the nearest sample's normal (point-to-plane). That is exact on flat patches
 and within r²/2R of the truth on curved ones (r = sample spacing, R = curvature
 radius). Sign convention: positive outside, negative inside (metres).
+
+The sign of a point beyond the near band comes from a ray-parity inside test on the
+mesh, not from the nearest sample's normal: beside a thin part (a plate, a blade) the
+nearest sample often lies on a face whose plane the point is behind although it is far
+outside. Samples whose normal is undefined (zero-area faces, vertices whose face normals
+cancel, as hole filling leaves them) are dropped, so every normal the field returns is
+a unit vector.
 """
 from __future__ import annotations
 
@@ -44,9 +51,12 @@ class ObjectField:
             extra, efidx = trimesh.sample.sample_surface(mesh, n - len(pts), seed=int(rng.integers(2**31)))
             pts, fidx = np.concatenate([pts, extra]), np.concatenate([fidx, efidx])
         normals = mesh.face_normals[fidx]
-        # Every vertex too, so sharp corners are represented.
-        pts = np.concatenate([pts, mesh.vertices])
-        normals = np.concatenate([normals, mesh.vertex_normals])
+        # Every vertex too, so sharp corners are represented (those with a defined normal).
+        vn, v_ok = _vertex_normals(mesh)
+        pts = np.concatenate([pts, mesh.vertices[v_ok]])
+        normals = np.concatenate([normals, vn[v_ok]])
+        ok = np.linalg.norm(normals, axis=1) > 0.5  # zero-area faces have zero normals
+        pts, normals = pts[ok], normals[ok]
         cm = np.asarray(mesh.center_mass if mesh.is_volume else mesh.centroid, dtype=np.float64)
         sel = rng.choice(len(pts), size=min(n_collision, len(pts)), replace=False)
         fld = cls(
@@ -63,12 +73,29 @@ class ObjectField:
         fld.grid_origin = lo
         return fld
 
+    def _signed(self, p: np.ndarray, dist: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """(N,) signed distance from the nearest-sample distance and plane offset (m).
+
+        Near the surface the plane offset is the accurate distance; farther out the
+        Euclidean distance, signed by the inside test (the offset's sign is unreliable there).
+        """
+        sd = offset.copy()
+        far = dist >= 4.0 * self.spacing
+        if far.any():
+            inside = self.contains(p[far])
+            sd[far] = np.where(inside, -dist[far], dist[far])
+        return sd
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: points (N,3) inside the closed mesh (deterministic 3-ray parity vote)."""
+        from grasp_planner.penetration import _mesh_contains_trimesh
+
+        return _mesh_contains_trimesh(self.mesh, np.asarray(points, dtype=np.float64).reshape(-1, 3))
+
     def _exact(self, p: np.ndarray) -> np.ndarray:
         dist, idx = self.tree.query(p, workers=1)
         offset = np.einsum("ij,ij->i", p - self.samples[idx], self.normals[idx])
-        # Near the surface the plane offset is the accurate distance; farther out keep
-        # the Euclidean distance with the offset's sign.
-        return np.where(dist < 4.0 * self.spacing, offset, np.sign(offset) * dist)
+        return self._signed(p, dist, offset)
 
     def _grid_lookup(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Trilinear grid value and an 'outside the grid box' mask for points (N,3)."""
@@ -109,5 +136,26 @@ class ObjectField:
         dist, idx = self.tree.query(p, workers=1)
         q, n = self.samples[idx], self.normals[idx]
         offset = np.einsum("ij,ij->i", p - q, n)
-        sd = np.where(dist < 4.0 * self.spacing, offset, np.sign(offset) * dist)
+        sd = self._signed(p, dist, offset)
         return sd.reshape(shape), q.reshape(shape + (3,)), n.reshape(shape + (3,))
+
+
+def _vertex_normals(mesh: trimesh.Trimesh, min_agreement: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """Area-weighted vertex normals and where they are defined.
+
+    Returns (V,3) unit normals and (V,) bool: False where the adjacent face normals
+    cancel (the weighted sum is shorter than ``min_agreement`` of the adjacent area:
+    a fin, a collapsed fan) or the vertex has no face of non-zero area.
+    """
+    fn = np.asarray(mesh.face_normals, dtype=np.float64)
+    area = np.asarray(mesh.area_faces, dtype=np.float64)
+    acc = np.zeros((len(mesh.vertices), 3))
+    tot = np.zeros(len(mesh.vertices))
+    for k in range(3):
+        np.add.at(acc, mesh.faces[:, k], fn * area[:, None])
+        np.add.at(tot, mesh.faces[:, k], area)
+    norm = np.linalg.norm(acc, axis=1)
+    ok = (tot > 0) & (norm > min_agreement * tot)
+    out = np.zeros_like(acc)
+    out[ok] = acc[ok] / norm[ok, None]
+    return out, ok

@@ -5,6 +5,13 @@ a best list of distinct low-energy states from simulated annealing, each execute
 several ways (as found, fingers opened first, approached along the palm normal,
 both), closed with auto-grasp, then scored with the grasp-wrench-space epsilon and
 volume and ranked by G = γ_palm·√N_p·‖[ε, v]‖ (the paper's appendix).
+
+The search and closing use the rigid-part hand (fast); contacts are then measured on
+the skinned hand mesh, the one the dataset stores: a part is in contact only when one
+of its skinned vertices is within ``contact_tol`` of the object surface (or inside), so
+ε, v, the palm term and N_p come from contacts that exist. Contacts whose object normal
+is undefined are dropped before the quality. Kept grasps must pass the exact
+penetration check and, when simulated, stay put (``max_sim_displacement``).
 """
 from __future__ import annotations
 
@@ -42,8 +49,13 @@ class PlannerParams:
     open_fraction: float = 0.3  # "opened" executions scale the posture toward flat
     approach_dist: float = 0.05
     simulate: bool = True
+    #: metres: a simulated grasp whose object moves farther is rejected (None or <= 0: keep all)
+    max_sim_displacement: float | None = 0.03
     gravity: tuple[float, float, float] = (0.0, -9.81, 0.0)  # object frame: ShapeNet's up is +y
     vhacd_cache_dir: str | None = None
+    #: metres: objects whose smallest extent is wider are refused as too large
+    #: (None: the hand's span, see ``object_mesh.hand_span``; <= 0: no limit)
+    max_object_width: float | None = None
 
 
 @dataclass
@@ -60,6 +72,9 @@ class GraspCandidate:
     squeezed: bool = False
     score: float = 0.0
     sim_displacement: float | None = None
+    #: (P,) metres: per credited part (order of parts_in_contact), distance of its closest
+    #: skinned vertex to the object surface (negative inside)
+    contact_distances: list[float] = field(default_factory=list)
 
     @property
     def palm_contact(self) -> bool:
@@ -85,27 +100,57 @@ def _approach(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, s: Sear
     return s.trans + n_world * lo[:, None]
 
 
-def _contacts(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarray, tol: float,
-              per_part: int = 2) -> tuple[list[int], np.ndarray, np.ndarray]:
-    """Parts in contact and their contact points/normals on the object (one posed hand)."""
-    v = hand.pose_vertices(R[None], P[None])[0]
-    sd, q, n = fld.query(v)
-    parts, pts, nrm = [], [], []
-    for j in range(N_PARTS):
-        ids = np.flatnonzero((hand.part_of_vertex == j) & (sd < tol))
-        if len(ids) == 0:
-            continue
-        parts.append(j)
+def _contacts(sd: np.ndarray, q: np.ndarray, n: np.ndarray, exact: np.ndarray, part_of_vertex: np.ndarray,
+              tol: float, per_part: int = 2) -> tuple[list[int], np.ndarray, np.ndarray, list[float]]:
+    """Parts in contact and their contact points/normals on the object (one posed hand).
+
+    Args:
+        sd, q, n: (V,), (V,3), (V,3) the field's signed distance (m), closest surface sample
+            and its outward normal for each posed hand vertex.
+        exact: (V,) exact unsigned distance (m) of each vertex to the object's triangles
+            (inf where not computed: vertices far from the surface).
+        part_of_vertex: (V,) part ids; tol: metres, a part is in contact when one of its
+            vertices is closer than this to the surface.
+    Returns:
+        parts (sorted ids), points (K,3) and unit outward normals (K,3) on the object,
+        and each part's closest distance (m, negative when that vertex is inside).
+    """
+    # A contact needs a defined surface normal (the field drops undefined ones; belt and braces).
+    touching = (exact < tol) & (np.linalg.norm(n, axis=1) > 0.5)
+    parts, pts, nrm, dist = [], [], [], []
+    for j in np.unique(part_of_vertex[touching]):
+        ids = np.flatnonzero((part_of_vertex == j) & touching)
+        parts.append(int(j))
+        k = ids[np.argmin(exact[ids])]
+        dist.append(float(np.copysign(exact[k], sd[k])))
         # Spread the contact patch: the closest vertex, then farthest-point picks.
-        chosen = [ids[np.argmin(sd[ids])]]
+        chosen = [k]
         while len(chosen) < min(per_part, len(ids)):
             d = np.min(np.linalg.norm(q[ids, None] - q[chosen][None], axis=2), axis=1)
             chosen.append(ids[np.argmax(d)])
         pts.append(q[chosen])
         nrm.append(n[chosen])
     if not pts:
-        return [], np.zeros((0, 3)), np.zeros((0, 3))
-    return parts, np.concatenate(pts), np.concatenate(nrm)
+        return [], np.zeros((0, 3)), np.zeros((0, 3)), []
+    return parts, np.concatenate(pts), np.concatenate(nrm), dist
+
+
+def _skinned_contact_inputs(verts: np.ndarray, fld: ObjectField, mesh: trimesh.Trimesh,
+                            tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Field queries and exact surface distances for posed hands (B,V,3), metres.
+
+    The exact distance is computed only where the field says a vertex is near
+    (sd < tol + one sample spacing); elsewhere it is inf. Returns sd (B,V), q (B,V,3),
+    n (B,V,3), exact (B,V).
+    """
+    from grasp_planner.penetration import surface_distance
+
+    sd, q, n = fld.query(verts)
+    exact = np.full(sd.shape, np.inf)
+    near = sd < tol + fld.spacing
+    if near.any():
+        exact[near] = surface_distance(mesh.vertices, mesh.faces, verts[near])
+    return sd, q, n, exact
 
 
 def _squeezed(hand: RigidHand, R: np.ndarray, P: np.ndarray, margin: float = 0.001) -> bool:
@@ -160,11 +205,15 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
 
     cands: list[GraspCandidate] = []
     energy_all = np.concatenate(e_l)
+    # Contacts on the skinned hand (what the dataset stores), not on the rigid-part hulls.
+    skinned = model.forward(pose=np.concatenate([rotvec, final_pose], axis=1), trans=trans).verts
+    c_sd, c_q, c_n, c_exact = _skinned_contact_inputs(skinned, fld, mesh, params.contact_tol)
     for b in range(len(rotvec)):
         c = GraspCandidate(rotvec=rotvec[b], trans=trans[b], finger_pose=final_pose[b], execution=exec_l[b],
                            energy=float(energy_all[b]))
-        parts, pts, nrm = _contacts(hand, fld, R[b], P[b], params.contact_tol)
-        c.parts_in_contact = parts
+        parts, pts, nrm, dist = _contacts(c_sd[b], c_q[b], c_n[b], c_exact[b], model.part_labels,
+                                          params.contact_tol)
+        c.parts_in_contact, c.contact_distances = parts, dist
         if len(parts) >= 2:
             c.epsilon, c.volume = epsilon_volume(pts, nrm, fld.center_mass, fld.max_radius, params.mu, params.n_edges)
         if c.epsilon > 0:
@@ -175,7 +224,8 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
     # Rank the force-closure grasps; the exact penetration check runs on the skinned mesh.
     ranked = sorted((c for c in cands if c.epsilon > 0 and not c.squeezed), key=lambda c: -c.score)
     kept: list[GraspCandidate] = []
-    n_pen_rejected = 0
+    n_pen_rejected = n_sim_rejected = 0
+    max_disp = params.max_sim_displacement if params.max_sim_displacement and params.max_sim_displacement > 0 else None
     for c in ranked:
         if any((Rotation.from_rotvec(c.rotvec).inv() * Rotation.from_rotvec(k.rotvec)).magnitude()
                < params.distinct_rot and np.linalg.norm(c.trans - k.trans) < 0.02 for k in kept):
@@ -189,6 +239,9 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
             c.sim_displacement = simulation_displacement(
                 verts, model.faces, mesh.vertices, mesh.faces, gravity=params.gravity,
                 vhacd_cache_dir=params.vhacd_cache_dir)
+            if max_disp is not None and c.sim_displacement > max_disp:
+                n_sim_rejected += 1  # the object drops out of this hand
+                continue
         kept.append(c)
         if len(kept) >= params.keep:
             break
@@ -197,6 +250,7 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
         "n_force_closure": int(sum(c.epsilon > 0 for c in cands)),
         "n_squeezed": int(sum(c.squeezed for c in cands)),
         "n_penetration_rejected": n_pen_rejected,
+        "n_simulation_rejected": n_sim_rejected,
         "t_search_s": round(t_search, 3), "t_close_s": round(t_close, 3),
         "t_total_s": round(time.perf_counter() - t0, 3),
     }

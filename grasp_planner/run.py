@@ -14,6 +14,7 @@ import numpy as np
 from tqdm import tqdm
 
 from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, hand_record, read_grasp_file, write_grasp_file
+from grasp_planner.object_mesh import check_size, clean_for_planning, hand_span
 from grasp_planner.planner import GraspCandidate, PlannerParams, plan_object
 from obman_gen.atomic import write_text
 from obman_gen.hand.model import HandModel, load_hand_model
@@ -31,11 +32,15 @@ class GraspRunSummary:
     objects_with_2: int
     share_eps_positive: float
     seconds: float
+    #: objects whose grasp file holds no grasp (planned, nothing passed the checks)
+    objects_without_grasp: int = 0
 
     def __str__(self) -> str:
         per = self.seconds / max(self.planned, 1)
+        failed = f"{self.failed} failed (see failed.jsonl)" if self.failed else "0 failed"
         return (f"grasps: {self.objects} objects ({self.planned} planned, {self.resumed} already done, "
-                f"{self.failed} failed); {self.kept} grasps kept, {self.objects_with_2} objects with 2; "
+                f"{failed}); {self.kept} grasps kept, {self.objects_with_2} objects with 2, "
+                f"{self.objects_without_grasp} with none; "
                 f"{100 * self.share_eps_positive:.0f}% of kept grasps with epsilon > 0; "
                 f"{per:.1f} s/object ({self.seconds:.0f} s wall)")
 
@@ -53,6 +58,8 @@ def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, An
         "volume": c.volume,
         "quality": c.score,
         "links_in_contact": [names[j] for j in c.parts_in_contact],
+        # closest skinned-hand vertex of each credited part to the object surface (mm, < 0 inside)
+        "contact_distances_mm": [round(1e3 * d, 3) for d in c.contact_distances],
         "palm_contact": c.palm_contact,
         # N_p as upstream counts it: distinct hand parts in contact, palm included.
         "n_phalanges": len(c.parts_in_contact),
@@ -82,7 +89,11 @@ def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerPara
     mesh = lib.load(object_id)
     if not mesh.is_watertight:
         raise ValueError(f"{lib.mesh_path(object_id)}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
+    mesh, notes = clean_for_planning(mesh)
+    width = hand_span(model) if params.max_object_width is None else params.max_object_width
+    check_size(mesh, width)
     kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
+    stats["mesh_cleaning"] = notes
     doc = {
         "object_id": object_id, "object_cat": rec["category"], "object_scale": rec["scale"],
         "object_mesh": {"path": rec["mesh"], "sha256": rec["mesh_sha256"]},
@@ -107,8 +118,10 @@ def _is_done(path: Path, model: HandModel, mesh_sha: str) -> bool:
         return False
 
 
-def count_kept(grasps_dir: str | os.PathLike, ids: list[str]) -> tuple[int, int, int]:
-    """Over the grasp files of ``ids`` that exist: (grasps kept, objects with >= 2, grasps with epsilon > 0)."""
+def count_kept(grasps_dir: str | os.PathLike, ids: list[str], without: list | None = None) -> tuple[int, int, int]:
+    """Over the grasp files of ``ids`` that exist: (grasps kept, objects with >= 2, grasps with epsilon > 0).
+
+    ``without``, when given, receives the ids whose file holds no grasp."""
     kept = with2 = eps_pos = 0
     for oid in ids:
         p = grasp_path(grasps_dir, oid)
@@ -117,6 +130,8 @@ def count_kept(grasps_dir: str | os.PathLike, ids: list[str]) -> tuple[int, int,
             kept += len(g)
             with2 += len(g) >= 2
             eps_pos += sum(x["epsilon"] > 0 for x in g)
+            if not g and without is not None:
+                without.append(oid)
     return kept, with2, eps_pos
 
 
@@ -154,7 +169,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
             try:
                 results.append(_plan_one(oid, base_seed, str(grasp_path(grasps_dir, oid)), params))
             except Exception as exc:  # a broken object is recorded, the run goes on
-                failures.append({"object_id": oid, "error": f"{type(exc).__name__}: {exc}",
+                failures.append({"object_id": oid, "error": f"{type(exc).__name__}: {exc}", "reason": str(exc),
                                  "traceback": traceback.format_exc(limit=3)})
             bar.update(1)
     else:
@@ -164,7 +179,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
                 try:
                     results.append(fut.result())
                 except Exception as exc:
-                    failures.append({"object_id": futs[fut], "error": f"{type(exc).__name__}: {exc}"})
+                    failures.append({"object_id": futs[fut], "error": f"{type(exc).__name__}: {exc}", "reason": str(exc)})
                 bar.update(1)
     bar.close()
     for f in failures[:10]:
@@ -173,9 +188,10 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
         fail_path = grasps_dir / "failed.jsonl"
         old = fail_path.read_text() if fail_path.is_file() else ""
         write_text(fail_path, old + "".join(json.dumps(f) + "\n" for f in failures))
-    kept, with2, eps_pos = count_kept(grasps_dir, todo_ids)
+    none: list[str] = []
+    kept, with2, eps_pos = count_kept(grasps_dir, todo_ids, none)
     summary = GraspRunSummary(objects=len(todo_ids), planned=len(results), resumed=resumed, failed=len(failures),
                               kept=kept, objects_with_2=with2, share_eps_positive=eps_pos / max(kept, 1),
-                              seconds=time.perf_counter() - t0)
+                              seconds=time.perf_counter() - t0, objects_without_grasp=len(none))
     print(summary)
     return summary

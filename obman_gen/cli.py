@@ -145,7 +145,9 @@ def _planner_params(cfg: Config):
     from grasp_planner.planner import PlannerParams
 
     g = cfg.grasps
-    p = PlannerParams(mu=g.mu, keep=g.keep, simulate=g.simulate, max_penetration=1e-3 * g.max_penetration_mm)
+    p = PlannerParams(mu=g.mu, keep=g.keep, simulate=g.simulate, max_penetration=1e-3 * g.max_penetration_mm,
+                      max_sim_displacement=1e-3 * g.max_sim_displacement_mm,
+                      max_object_width=1e-3 * g.max_object_width_mm if g.max_object_width_mm else None)
     p.anneal.n_chains, p.anneal.n_steps = g.n_chains, g.n_steps
     return p
 
@@ -161,7 +163,7 @@ def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
         params=_planner_params(cfg), force=args.force,
     )
     write_resolved_config(cfg, manifests / "grasps")
-    return 0 if summary.failed < max(summary.objects, 1) else 1
+    return 0 if summary.failed == 0 else 1  # the summary line says how many failed and why is in failed.jsonl
 
 
 def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:

@@ -64,6 +64,8 @@ class GraspsConfig:
     keep: int = 2  # grasps kept per object (ObMan: 2)
     max_penetration_mm: float = 2.0
     simulate: bool = True  # pybullet displacement of kept grasps
+    max_sim_displacement_mm: float = 30.0  # a simulated grasp that lets the object move farther is rejected; 0 = keep all
+    max_object_width_mm: float = 0.0  # objects with a wider smallest extent are recorded too large; 0 = the hand's span, < 0 = no limit
 
 
 RENDER_DEVICES = ("CPU", "CUDA", "OPTIX", "HIP", "ONEAPI", "METAL", "AUTO")
