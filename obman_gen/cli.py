@@ -58,6 +58,7 @@ def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
 
 def build_assets(cfg: Config, manifests_dir: Path, assets_dir: Path, per_category: int | None = None):
     from obman_gen.objects.manifest import build_object_manifest
+    from obman_gen.objects.sources import parse_source
 
     export_hand(cfg, assets_dir / "hand_model")
     summary = build_object_manifest(
@@ -70,6 +71,7 @@ def build_assets(cfg: Config, manifests_dir: Path, assets_dir: Path, per_categor
         include_mug=cfg.objects.include_mug,
         split_fractions=tuple(cfg.objects.split_fractions),
         max_per_category=cfg.objects.max_per_category or None,
+        mesh_sources=[parse_source(t, i) for i, t in enumerate(cfg.objects.sources)],
     )
     write_resolved_config(cfg, manifests_dir)
     return summary

@@ -53,6 +53,8 @@ class ObjectsConfig:
     include_mug: bool = False
     max_per_category: int = 0  # cap on ShapeNet models per category; 0 = all
     split_fractions: list[float] = field(default_factory=lambda: [0.7, 0.15, 0.15])  # train, val, test
+    # user mesh folders, one [[objects.sources]] table each (keys: obman_gen/objects/sources.py)
+    sources: list[dict] = field(default_factory=list)
 
 
 @dataclass
@@ -133,6 +135,13 @@ class Config:
             raise ConfigError("render.shard_size must be >= 1")
         if self.seed < 0:
             raise ConfigError(f"seed must be non-negative, got {self.seed}")
+        from obman_gen.objects.sources import SourceError, parse_source
+
+        for i, table in enumerate(self.objects.sources):
+            try:
+                parse_source(table, i)
+            except SourceError as exc:
+                raise ConfigError(str(exc)) from exc
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

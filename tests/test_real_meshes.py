@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import trimesh
 
 from grasp_planner.object_field import ObjectField
@@ -110,3 +111,73 @@ def test_unplannable_objects_are_recorded_and_counted(tmp_path, capsys):
     assert "2 failed" in capsys.readouterr().out
     rows = [json.loads(x) for x in (man / "grasps" / "failed.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and all(r["reason"].startswith("too large") for r in rows)
+
+
+# ----------------------------------------------------------------------------- mesh folders
+
+
+def _mesh_folder(root):
+    """mugs/cup.ply in cm, blocks/brick.stl in mm, toy.obj in m (two disjoint bodies), z up."""
+    cup = trimesh.creation.cylinder(radius=4.0, height=9.0, sections=48)  # cm, axis along z
+    (root / "mugs").mkdir(parents=True)
+    cup.export(root / "mugs" / "cup.ply")
+    brick = trimesh.creation.box(extents=[60.0, 30.0, 20.0])  # mm
+    (root / "blocks").mkdir()
+    brick.export(root / "blocks" / "brick.stl")
+    a = trimesh.creation.box(extents=[0.04, 0.04, 0.06])
+    b = trimesh.creation.icosphere(subdivisions=2, radius=0.02)
+    b.apply_translation([0.0, 0.0, 0.06])  # a head above the body, not touching it
+    trimesh.util.concatenate([a, b]).export(root / "toy.obj")
+
+
+def test_mesh_folder_enters_the_manifest_at_real_size(tmp_path):
+    from obman_gen.config import load_config
+    from obman_gen.objects.library import ObjectLibrary
+    from obman_gen.objects.sources import parse_source
+
+    _mesh_folder(tmp_path / "meshes")
+    cfg = load_config(None, [f'objects.sources=[{{path="{tmp_path / "meshes"}", units="cm", up_axis="+z", '
+                             f'name="mine", scale={{brick=0.1}}}}]'])
+    src = parse_source(cfg.objects.sources[0], 0)
+    # units per file differ here, so the brick (mm) and toy (m) get their factor by override
+    src = type(src)(**{**src.__dict__, "scale": {"brick": 0.1, "toy": 100.0}})
+    man = tmp_path / "manifests"
+    summary = build_object_manifest(out_dir=man, mesh_dir=tmp_path / "assets", base_seed=0, per_category=0,
+                                    mesh_sources=[src], verbose=False)
+    assert summary.n_objects == 3 and summary.n_rejected == 0, summary
+    lib = ObjectLibrary(man / "objects.jsonl")
+    cup = lib.record("mesh/mine/mugs/cup")
+    assert cup["category"] == "mugs" and cup["source"] == "mesh" and cup["scale"] == 0.01
+    # real size, turned +y up: 8 cm wide, 9 cm tall along y
+    np.testing.assert_allclose(cup["extents"], [0.08, 0.09, 0.08], rtol=1e-3)
+    brick = lib.record("mesh/mine/blocks/brick")
+    assert brick["category"] == "blocks"
+    np.testing.assert_allclose(sorted(brick["extents"]), [0.02, 0.03, 0.06], rtol=1e-6)
+    toy = lib.record("mesh/mine/toy")
+    assert toy["category"] == "object"
+    # both bodies kept: the box and the sphere (not only the largest)
+    vol = 0.04 * 0.04 * 0.06 + trimesh.creation.icosphere(subdivisions=2, radius=0.02).volume
+    assert toy["volume"] == pytest.approx(vol, rel=1e-3)
+    np.testing.assert_allclose(toy["extents"], [0.04, 0.11, 0.04], rtol=1e-3)
+    assert not toy["repair_warnings"]
+    mesh = lib.load("mesh/mine/toy")
+    assert mesh.is_watertight and mesh.body_count == 2
+
+
+def test_repair_keeps_every_part_and_reports_changes():
+    from obman_gen.objects.validate import repair_mesh
+
+    a = trimesh.creation.box(extents=[0.05, 0.05, 0.05])
+    b = trimesh.creation.box(extents=[0.02, 0.02, 0.02])
+    b.apply_translation([0.0, 0.06, 0.0])  # a separate small part
+    out, rep = repair_mesh(trimesh.util.concatenate([a, b]))
+    assert rep.ok and out.body_count == 2 and rep.dropped_components == 0 and not rep.warnings
+    assert out.volume == pytest.approx(0.05**3 + 0.02**3, rel=1e-6)
+    # an open mesh remeshed: its extents are compared, a change beyond 2% is reported or rejected
+    tube = trimesh.creation.cylinder(radius=0.02, height=0.1, sections=32)
+    tube.update_faces(np.abs(tube.face_normals[:, 2]) < 0.5)  # drop the caps: open
+    tube.remove_unreferenced_vertices()
+    out, rep = repair_mesh(tube, voxel_divisions=20)
+    assert rep.ok and rep.repair == "voxel_remesh" and rep.warnings and "extent" in rep.warnings[0]
+    out, rep = repair_mesh(tube, voxel_divisions=20, strict=True)
+    assert not rep.ok and "would change the object" in rep.reason

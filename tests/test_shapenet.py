@@ -249,15 +249,15 @@ def test_repair_remeshes_open_surfaces_into_a_solid() -> None:
     assert out.volume < 0.3 * solid
 
 
-def test_repair_unions_parts_and_drops_floaters() -> None:
+def test_repair_unions_parts_and_keeps_separate_ones() -> None:
     a = trimesh.creation.box()
     b = trimesh.creation.box()
     b.apply_translation([0.5, 0.5, 0.0])  # overlaps a
     far = trimesh.creation.box(extents=[0.1, 0.1, 0.1])
-    far.apply_translation([5.0, 0.0, 0.0])  # disjoint crumb
+    far.apply_translation([5.0, 0.0, 0.0])  # a disjoint part: still part of the object (issue 13)
     out, rep = repair_mesh(trimesh.util.concatenate([a, b, far]))
-    assert rep.ok and rep.repair == "union" and rep.dropped_components == 1
-    assert out.volume == pytest.approx(1.75) and out.body_count == 1
+    assert rep.ok and rep.repair == "union" and rep.dropped_components == 0
+    assert out.volume == pytest.approx(1.751) and out.body_count == 2
 
 
 # ----------------------------------------------------------------------------- scaling

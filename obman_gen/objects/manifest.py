@@ -17,6 +17,9 @@ Outputs (``out_dir`` is usually ``manifests/``, ``mesh_dir`` ``assets/objects/``
 ``<mesh_dir>/shapenet/<synset>/<model_id>.obj`` (+ ``.mtl``/``.png`` when UVs were kept)
     Repaired, watertight ShapeNet meshes in metres; the original is untouched
     and recorded as ``source_path``.
+``<mesh_dir>/mesh/<source name>/<relative path>.obj`` (+ ``.mtl``/``.png``)
+    Objects of user mesh folders (``[[objects.sources]]``, :mod:`obman_gen.objects.mesh_folder`),
+    repaired, at their real size (or rescaled when the source says ``units = "category"``).
 
 Every mesh has a sidecar ``<mesh>.record.json`` (or ``<stem>.rejected.json``)
 holding its record and a cache key (format, base seed, repair/generator
@@ -43,6 +46,8 @@ from obman_gen.atomic import atomic_path, write_text
 from obman_gen.objects.categories import CATEGORIES, DEFAULT_CATEGORIES
 from obman_gen.objects.library import HEADER_KEY, read_obj
 from obman_gen.objects.mesh_io import obj_text
+from obman_gen.objects.mesh_folder import MeshFileObject, discover_meshes, prepare_mesh_object
+from obman_gen.objects.sources import MeshSource
 from obman_gen.objects.shapenet import (
     ObjectRejected,
     ShapeNetModel,
@@ -65,11 +70,15 @@ SPLITS = ("train", "val", "test")
 #: 'cleaned' | 'filled_holes' | 'union' | 'voxel_remesh'), repair_notes, has_uv, texture
 #: (PNG relative to mesh_dir or null), material_hint, parts (per-face part ids .npy or null),
 #: part_names, seed (base seed) + rng_stream (derive_rng(seed, *rng_stream) drew the object
-#: or its scale), mesh_sha256 (of the OBJ file).
+#: or its scale), mesh_sha256 (of the OBJ file), repair_warnings (repairs that changed the
+#: volume > 1% or an extent > 2%), source_frame (mesh folders: units, up_axis, rotation (3,3),
+#: scale_override; metres = scale * rotation @ source; null otherwise). Mesh-folder objects
+#: have id 'mesh/<source name>/<relative path>', source 'mesh', a free-form category, synset null.
 RECORD_FIELDS = (
     "id", "category", "synset", "source", "mesh", "source_path", "scale", "watertight", "volume",
     "max_radius", "center_mass", "extents", "n_faces", "n_vertices", "split", "repair", "repair_notes",
     "has_uv", "texture", "material_hint", "parts", "part_names", "seed", "rng_stream", "mesh_sha256",
+    "repair_warnings", "source_frame",
 )
 
 
@@ -270,10 +279,61 @@ def _shapenet_job(model: ShapeNetModel, base_seed: int, mesh_dir: Path, face_bud
         rec = _base_record(job, mesh_dir, model.synset)
         rec.update(scale=float(prep.scale), **mesh_properties(v, f))
         rec.update(repair=rep.repair, repair_notes=list(rep.steps), has_uv=vt is not None, texture=texture,
-                   material_hint=None, parts=None, part_names=None, seed=int(base_seed), rng_stream=["object_scale", model.id], mesh_sha256=sha)
+                   material_hint=None, parts=None, part_names=None, seed=int(base_seed), rng_stream=["object_scale", model.id], mesh_sha256=sha,
+                   repair_warnings=list(rep.warnings))
         return rec
 
     job = _Job(model.id, model.category, "shapenet", mesh_path, os.path.abspath(source), make_key, build)
+    return job
+
+
+def _write_textured(mesh_path: Path, mesh: trimesh.Trimesh, texture, mesh_dir: Path) -> tuple[str, np.ndarray, np.ndarray, bool, str | None]:
+    """Write a repaired mesh with its texture (PNG + MTL) when it kept UVs and has an image.
+
+    Returns (sha256, vertices and faces as written, has_uv, texture path relative to mesh_dir or None)."""
+    vt, ft = mesh.metadata.get("vt"), mesh.metadata.get("ft")
+    tex = mtl_name = material = None
+    if texture is not None and vt is not None:
+        png = mesh_path.with_suffix(".png")
+        with atomic_path(png) as tmp:
+            texture.convert("RGB").save(tmp, format="PNG")
+        mtl_name, material = mesh_path.with_suffix(".mtl").name, "material_0"
+        write_text(mesh_path.with_suffix(".mtl"), f"newmtl {material}\nKa 0 0 0\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png.name}\n")
+        tex = png.relative_to(mesh_dir).as_posix()
+    else:
+        vt = ft = None  # UVs without an image are of no use to the renderer
+    sha, v, f = _write_mesh(mesh_path, mesh.vertices, mesh.faces, vt, ft, mtl_name, material)
+    return sha, v, f, vt is not None, tex
+
+
+def _mesh_folder_job(obj: MeshFileObject, base_seed: int, mesh_dir: Path, face_budget: int, voxel_divisions: int) -> _Job:
+    src = obj.source
+    mesh_path = mesh_dir / "mesh" / src.name / f"{obj.rel}.obj"
+
+    def make_key() -> dict:
+        return {
+            "manifest_version": MANIFEST_VERSION, "base_seed": int(base_seed), "repair_version": REPAIR_VERSION,
+            "face_budget": int(face_budget), "voxel_divisions": int(voxel_divisions), "category": obj.category,
+            "units": src.units, "up_axis": src.up_axis, "scale_override": obj.lookup(src.scale), "strict": src.strict,
+            "source_sha256": _file_sha256(obj.path) if obj.path.is_file() else None,
+        }
+
+    def build() -> dict:
+        prep = prepare_mesh_object(obj, base_seed, face_budget, voxel_divisions)
+        rep = prep.report
+        sha, v, f, has_uv, texture = _write_textured(mesh_path, prep.mesh, prep.texture, mesh_dir)
+        rec = _base_record(job, mesh_dir, None)
+        rec.update(scale=float(prep.scale), **mesh_properties(v, f))
+        rec.update(repair=rep.repair, repair_notes=list(rep.steps), has_uv=has_uv, texture=texture,
+                   material_hint=None, parts=None, part_names=None, seed=int(base_seed),
+                   rng_stream=["object_scale", obj.id] if src.units == "category" else None, mesh_sha256=sha,
+                   repair_warnings=list(rep.warnings),
+                   source_frame={"units": src.units, "up_axis": src.up_axis,
+                                 "rotation": prep.rotation.astype(int).tolist(),
+                                 "scale_override": obj.lookup(src.scale)})
+        return rec
+
+    job = _Job(obj.id, obj.category, "mesh", mesh_path, os.path.abspath(obj.path), make_key, build)
     return job
 
 
@@ -343,11 +403,14 @@ class ManifestSummary:
     seconds: float
     #: mean wall seconds per built (not reused) object, by source
     seconds_per_object: dict[str, float] = field(default_factory=dict)
+    #: objects whose repair changed volume > 1% or an extent > 2% (kept, with repair_warnings)
+    n_repair_warnings: int = 0
 
     def __str__(self) -> str:
         splits = " / ".join(f"{k} {self.splits.get(k, 0)}" for k in SPLITS)
         rate = ", ".join(f"{k} {v:.3f}" for k, v in self.seconds_per_object.items()) or "-"
-        return (f"objects: {self.n_objects} ({splits}), rejected {self.n_rejected}, reused {self.n_reused}; "
+        warned = f", {self.n_repair_warnings} changed by repair (see repair_warnings)" if self.n_repair_warnings else ""
+        return (f"objects: {self.n_objects} ({splits}), rejected {self.n_rejected}{warned}, reused {self.n_reused}; "
                 f"s/object {rate}; {self.seconds:.1f} s -> {self.manifest_path}")
 
 
@@ -387,6 +450,7 @@ def build_object_manifest(
     voxel_divisions: int = VOXEL_DIVISIONS,
     resume: bool = True,
     verbose: bool = True,
+    mesh_sources: Sequence[MeshSource] = (),
 ) -> ManifestSummary:
     """Build every object and write ``objects.jsonl`` + ``rejected_objects.jsonl`` (see module doc).
 
@@ -402,6 +466,7 @@ def build_object_manifest(
             model ids in sorted order); None for all. Does not limit procedural ones.
         face_budget, voxel_divisions: ShapeNet repair settings (see ``validate.repair_mesh``).
         resume: reuse objects built by an earlier run with the same settings.
+        mesh_sources: user mesh folders (``sources.parse_source``), every mesh at its real size.
         verbose: tqdm progress bar and a final summary line.
     """
     t0 = time.perf_counter()
@@ -414,8 +479,8 @@ def build_object_manifest(
     if int(per_category) < 0:
         raise ValueError(f"per_category must be >= 0, got {per_category}")
     cats = resolve_categories(categories, include_mug)
-    if per_category == 0 and shapenet_root is None:
-        raise ValueError("nothing to build: per_category=0 and no shapenet_root; set one of them")
+    if per_category == 0 and shapenet_root is None and not mesh_sources:
+        raise ValueError("nothing to build: per_category=0, no shapenet_root and no objects.sources; set one of them")
     mesh_dir.mkdir(parents=True, exist_ok=True)
     mesh_dir_abs = mesh_dir.resolve()
 
@@ -426,6 +491,11 @@ def build_object_manifest(
     if shapenet_root is not None:
         models = discover_shapenet(shapenet_root, cats, max_per_category=max_per_category)
         jobs += [_shapenet_job(m, base_seed, mesh_dir_abs, face_budget, voxel_divisions) for m in models]
+    names = [src.name for src in mesh_sources]
+    if len(set(names)) < len(names):
+        raise ValueError(f"objects.sources: two sources share a name ({names}); give each a distinct 'name'")
+    for src in mesh_sources:
+        jobs += [_mesh_folder_job(o, base_seed, mesh_dir_abs, face_budget, voxel_divisions) for o in discover_meshes(src)]
 
     records: list[dict] = []
     rejected: list[dict] = []
@@ -452,11 +522,13 @@ def build_object_manifest(
         "version": MANIFEST_VERSION,
         "base_seed": int(base_seed),
         "mesh_dir": Path(os.path.relpath(mesh_dir_abs, out_dir.resolve())).as_posix(),
-        "categories": list(cats),
+        "categories": list(cats) + sorted({j.category for j in jobs} - set(cats)),
         "split_fractions": list(fractions),
         "per_category": int(per_category),
         "shapenet_root": os.path.abspath(shapenet_root) if shapenet_root is not None else None,
         "max_per_category": max_per_category,
+        "mesh_sources": [{"name": m.name, "path": str(m.path.resolve()), "layout": m.layout, "units": m.units,
+                          "up_axis": m.up_axis} for m in mesh_sources],
         "repair_version": REPAIR_VERSION,
         "generator_version": gen_version,
         "n_objects": len(records),
@@ -471,11 +543,13 @@ def build_object_manifest(
     write_text(manifest_path, "\n".join(lines) + "\n")
     write_text(rejected_path, "".join(json.dumps(r) + "\n" for r in rejected))
 
-    per_cat = {c: sum(r["category"] == c for r in records) for c in cats}
-    per_src = {s: sum(r["source"] == s for r in records) for s in ("procedural", "shapenet")}
+    per_cat = {c: sum(r["category"] == c for r in records) for c in header["categories"]}
+    per_src = {s: sum(r["source"] == s for r in records) for s in ("procedural", "shapenet", "mesh")
+               if s != "mesh" or mesh_sources}
     summary = ManifestSummary(
         manifest_path, rejected_path, len(records), splits, per_cat, per_src, len(rejected), n_reused,
         time.perf_counter() - t0, {k: float(np.mean(v)) for k, v in sorted(built_time.items())},
+        n_repair_warnings=sum(bool(r.get("repair_warnings")) for r in records),
     )
     if verbose:
         tqdm.write(str(summary))

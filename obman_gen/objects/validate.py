@@ -9,11 +9,18 @@ are often open, multi-part or broken, so every object goes through
    too few faces) with a reason;
 2. clean: merge duplicate vertices, drop degenerate and duplicate faces;
 3. fill small holes (boundary loops of a few edges) with centroid fans;
-4. closed but several bodies → boolean union (manifold3d), keep the largest body;
+4. closed but several bodies → boolean union (manifold3d); every body is kept
+   (a multi-part object is one object), only zero-volume debris is dropped;
 5. still open → robust voxel remesh (surface voxels at ~1/100 of the extent,
    flood-fill the outside, marching cubes, Taubin smoothing, quadric
    decimation to a face budget), ``repair='voxel_remesh'``;
-6. final checks: watertight, winding consistent, positive volume, one body.
+6. final checks: watertight, winding consistent, positive volume, at least one body.
+
+Repair never changes the object silently: the result's extents are compared with the
+cleaned input's and its volume with the closed input's (after the union, whose only
+change is the overlaps); a change above :data:`MAX_VOLUME_CHANGE` or
+:data:`MAX_EXTENT_CHANGE` is a warning in ``report.warnings`` (recorded in the
+manifest and counted in the build summary), or a rejection when ``strict``.
 
 UVs survive steps 2–3 (tracked per face corner); a union or remesh drops them.
 All steps are deterministic. Units are whatever the input uses (metres or
@@ -33,7 +40,11 @@ from scipy import ndimage
 from scipy.sparse import csgraph
 
 #: Bumped when repair results change, so cached repaired meshes are rebuilt.
-REPAIR_VERSION = 1
+REPAIR_VERSION = 2  # 2: every body kept, volume/extent changes reported
+#: Relative volume change of a repair above which it is reported (or rejected when strict).
+MAX_VOLUME_CHANGE = 0.01
+#: Relative change of any bounding-box extent above which it is reported (or rejected).
+MAX_EXTENT_CHANGE = 0.02
 #: A closed triangle mesh needs at least 4 faces (a tetrahedron).
 MIN_FACES = 4
 #: Default face budget of a voxel-remeshed object.
@@ -56,7 +67,7 @@ class ValidationReport:
     """What validation found and what repair did.
 
     ``ok`` means the mesh is a usable solid: well formed, watertight,
-    consistently wound, positive volume, one body. ``reason`` is set when the
+    consistently wound, positive volume (one or several bodies). ``reason`` is set when the
     mesh is rejected (a defect repair cannot fix, or a failed repair).
     """
 
@@ -75,6 +86,8 @@ class ValidationReport:
     steps: list[str] = field(default_factory=list)
     dropped_components: int = 0
     uv_kept: bool = False
+    #: repairs that changed the object beyond MAX_VOLUME_CHANGE / MAX_EXTENT_CHANGE
+    warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -172,7 +185,7 @@ def validate_mesh(mesh: trimesh.Trimesh, min_faces: int = MIN_FACES) -> Validati
     rep.n_bodies = int(_bodies(mesh).max() + 1)
     if rep.watertight and rep.winding_consistent:
         rep.volume = float(mesh.volume)
-    rep.ok = rep.watertight and rep.winding_consistent and rep.volume > 0 and rep.n_bodies == 1
+    rep.ok = rep.watertight and rep.winding_consistent and rep.volume > 0 and rep.n_bodies >= 1
     return rep
 
 
@@ -310,8 +323,12 @@ def _fix_normals(mesh: trimesh.Trimesh, uv: _CornerUV) -> int:
     return flipped
 
 
-def _keep_largest_body(mesh: trimesh.Trimesh, uv: _CornerUV) -> tuple[trimesh.Trimesh, int]:
-    """Keep the body with the largest |volume| (area if open); returns (mesh, bodies dropped)."""
+def _drop_debris(mesh: trimesh.Trimesh, uv: _CornerUV, min_fraction: float = 1e-6) -> tuple[trimesh.Trimesh, int]:
+    """Drop bodies with (near-)zero volume (flat slivers, open scraps); every solid body stays.
+
+    A body is debris when its |volume| is below ``min_fraction`` of the total (open bodies
+    count by area x 1e-6 of the extent, i.e. as nothing). Returns (mesh, bodies dropped).
+    """
     labels = _bodies(mesh)
     n = int(labels.max() + 1)
     if n == 1:
@@ -320,12 +337,33 @@ def _keep_largest_body(mesh: trimesh.Trimesh, uv: _CornerUV) -> tuple[trimesh.Tr
     with np.errstate(invalid="ignore", divide="ignore"):  # zero-volume slivers
         for b in range(n):
             sub = trimesh.Trimesh(mesh.vertices, mesh.faces[labels == b], process=False)
-            size[b] = abs(sub.volume) if sub.is_watertight else sub.area * 1e-6
-    keep = labels == int(np.argmax(size))
+            size[b] = abs(sub.volume) if sub.is_watertight else 0.0
+    solid = size > min_fraction * max(size.sum(), 1e-300)
+    if solid.all() or not solid.any():
+        return mesh, 0
+    keep = solid[labels]
     mesh.update_faces(keep)
     uv.mask(keep)
     mesh.remove_unreferenced_vertices()
-    return mesh, n - 1
+    return mesh, int((~solid).sum())
+
+
+def _changes(ref_extents: np.ndarray, ref_volume: float | None, out: trimesh.Trimesh) -> list[str]:
+    """What a repair changed beyond the thresholds: extents (3,) and volume vs the reference."""
+    notes = []
+    ext = np.asarray(out.extents, dtype=np.float64)
+    floor = 1e-3 * float(ref_extents.max())  # a flat axis is compared at the object's scale
+    rel = np.abs(ext - ref_extents) / np.maximum(ref_extents, floor)
+    if rel.max() > MAX_EXTENT_CHANGE:
+        k = int(np.argmax(rel))
+        notes.append(f"extent along {'xyz'[k]} changed by {100 * rel[k]:.1f}% "
+                     f"({ref_extents[k]:.4g} -> {ext[k]:.4g}; limit {100 * MAX_EXTENT_CHANGE:.0f}%)")
+    if ref_volume is not None and ref_volume > 0 and _is_closed(out):
+        dv = abs(abs(float(out.volume)) - ref_volume) / ref_volume
+        if dv > MAX_VOLUME_CHANGE:
+            notes.append(f"volume changed by {100 * dv:.1f}% ({ref_volume:.4g} -> {abs(float(out.volume)):.4g}; "
+                         f"limit {100 * MAX_VOLUME_CHANGE:.0f}%)")
+    return notes
 
 
 # ----------------------------------------------------------------------------- robust remesh
@@ -441,6 +479,7 @@ def repair_mesh(
     max_hole_edges: int = 32,
     max_hole_fraction: float = 0.15,
     min_faces: int = MIN_FACES,
+    strict: bool = False,
 ) -> tuple[trimesh.Trimesh, ValidationReport]:
     """Repair a mesh into a single watertight solid (see the module docstring).
 
@@ -452,6 +491,8 @@ def repair_mesh(
         max_hole_edges, max_hole_fraction: holes up to this many boundary edges and
             this fraction of the largest extent are filled by fans; larger
             openings trigger the remesh.
+        strict: a repair that changes the volume by more than MAX_VOLUME_CHANGE or an
+            extent by more than MAX_EXTENT_CHANGE rejects the mesh (else: a warning).
     Returns:
         (repaired mesh, report). When ``report.ok`` is False the mesh is the
         input and ``report.reason`` says why it was rejected. When
@@ -464,6 +505,8 @@ def repair_mesh(
     steps: list[str] = []
     uv = _CornerUV(mesh)
     out = _clean(mesh, uv, steps)
+    ref_extents = np.asarray(out.extents, dtype=np.float64)
+    ref_volume = None  # volume of the object as given, known once its surface is closed
     repair = "cleaned" if steps else "none"
     if not out.is_watertight:
         filled = _fill_small_holes(out, uv, max_hole_edges, max_hole_fraction * float(out.extents.max()))
@@ -481,12 +524,14 @@ def repair_mesh(
             if union is not None:
                 steps.append(f"boolean union of {int(_bodies(out).max() + 1)} bodies")
                 out, uv.uv, repair = union, None, "union"
+        if _is_closed(out):
+            ref_volume = abs(float(out.volume))
     if not (out.is_watertight and out.is_winding_consistent):
         steps.append(f"voxel remesh at 1/{voxel_divisions} of the extent (surface was not closed)")
         out, uv.uv, repair = voxel_remesh(out, voxel_divisions, face_budget), None, "voxel_remesh"
-    out, dropped = _keep_largest_body(out, uv)
+    out, dropped = _drop_debris(out, uv)
     if dropped:
-        steps.append(f"dropped {dropped} smaller bodies")
+        steps.append(f"dropped {dropped} zero-volume bodies")
     if out.is_watertight and out.volume < 0:  # inside-out
         before = out.faces.copy()
         out.invert()
@@ -494,6 +539,12 @@ def repair_mesh(
         steps.append("inverted faces (negative volume)")
     final = validate_mesh(out, min_faces=min_faces)
     final.repair, final.steps, final.dropped_components = repair, steps, dropped
+    if final.ok:
+        final.warnings = _changes(ref_extents, ref_volume, out)
+        if final.warnings and strict:
+            final.ok = False
+            final.reason = (f"repair would change the object ({'; '.join(final.warnings)}) after: "
+                            f"{'; '.join(steps)}; fix the mesh or set strict = false to accept it with a warning")
     vt_ft = uv.vt_ft()
     final.uv_kept = vt_ft is not None and final.ok
     out.metadata = {}
