@@ -77,12 +77,18 @@ class ObjectField:
         """(N,) signed distance from the nearest-sample distance and plane offset (m).
 
         Near the surface the plane offset is the accurate distance; farther out the
-        Euclidean distance, signed by the inside test (the offset's sign is unreliable there).
+        Euclidean distance, signed by the inside test (the offset's sign is unreliable
+        there): the grid's sign once the grid exists (its nodes were signed by ray parity;
+        points beyond it are outside), ray parity itself while the grid is being built.
         """
         sd = offset.copy()
         far = dist >= 4.0 * self.spacing
         if far.any():
-            inside = self.contains(p[far])
+            if self.grid.size > 1:
+                val, outside = self._grid_lookup(p[far])
+                inside = ~outside & (val < 0)
+            else:
+                inside = self.contains(p[far])
             sd[far] = np.where(inside, -dist[far], dist[far])
         return sd
 
