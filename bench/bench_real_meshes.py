@@ -153,7 +153,8 @@ def report(r: dict) -> None:
     for x in rows:
         extra = f" FAILED: {x['failed']}" if x["failed"] else ""
         if "s" in x:
-            extra += (f" s={x['s']:.0f} pen(orig)={max(x['pen_original'], default=0):.2f} "
+            unmeasured = f" ({x['open_bodies']} open bodies unmeasured)" if x["open_bodies"] else ""
+            extra += (f" s={x['s']:.0f} pen(orig)={max(x['pen_original'], default=0):.2f}{unmeasured} "
                       f"contact(orig)max={max(x['contact_original'], default=0):.2f} sim={[round(s, 1) for s in x['sim']]}")
         print(f"  {x['id']}: {x['extents_mm']} mm, repair {x['repair']}, kept {x['kept']}{extra}"
               + (f" warnings {x['warnings']}" if x["warnings"] else ""))

@@ -181,3 +181,29 @@ def test_repair_keeps_every_part_and_reports_changes():
     assert rep.ok and rep.repair == "voxel_remesh" and rep.warnings and "extent" in rep.warnings[0]
     out, rep = repair_mesh(tube, voxel_divisions=20, strict=True)
     assert not rep.ok and "would change the object" in rep.reason
+
+
+def test_ycb_layout_mapping_file_and_category_units(tmp_path):
+    from obman_gen.objects.categories import CATEGORIES
+    from obman_gen.objects.library import ObjectLibrary
+    from obman_gen.objects.sources import SourceError, parse_source
+
+    root = tmp_path / "ycb"
+    for name in ("025_mug", "006_mustard_bottle"):
+        (root / name / "google_16k").mkdir(parents=True)
+        trimesh.creation.cylinder(radius=0.04, height=0.1).export(root / name / "google_16k" / "textured.obj")
+    (tmp_path / "cats.toml").write_text('"006_mustard_bottle" = "bottle"\n')
+    src = parse_source({"path": str(root), "layout": "ycb", "units": "category", "up_axis": "z",
+                        "categories": str(tmp_path / "cats.toml")}, 0)
+    man = tmp_path / "manifests"
+    build_object_manifest(out_dir=man, mesh_dir=tmp_path / "assets", base_seed=3, per_category=0,
+                          mesh_sources=[src], verbose=False)
+    lib = ObjectLibrary(man / "objects.jsonl")
+    assert sorted(lib.ids()) == ["mesh/ycb/006_mustard_bottle", "mesh/ycb/025_mug"]
+    for oid, cat in (("mesh/ycb/006_mustard_bottle", "bottle"), ("mesh/ycb/025_mug", "mug")):
+        rec = lib.record(oid)
+        lo, hi = CATEGORIES[cat].size_range_m
+        assert rec["category"] == cat and lo <= max(rec["extents"]) <= hi
+        assert rec["extents"][1] == max(rec["extents"])  # z up turned to +y
+    with pytest.raises(SourceError, match="units"):
+        parse_source({"path": str(root), "units": "inch"}, 0)
