@@ -237,8 +237,15 @@ def _clean(mesh: trimesh.Trimesh, uv: _CornerUV, steps: list[str]) -> trimesh.Tr
     # near-coincident copies that would otherwise show up as cracks.
     extent = float(np.ptp(mesh.vertices[np.unique(mesh.faces)], axis=0).max())
     digits = max(0, int(np.floor(-np.log10(extent * 1e-6))))
+    closed = _is_closed(mesh)
+    before = mesh.copy()
     mesh.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=digits)
-    if len(mesh.vertices) < n_v:
+    if closed and not _is_closed(mesh):
+        # merging near-coincident vertices pinched a closed surface (two bodies touching at
+        # a point, a thin gap): keep it as given rather than remesh it
+        mesh = before
+        steps.append("kept near-coincident vertices apart (merging them opened the closed surface)")
+    elif len(mesh.vertices) < n_v:
         steps.append(f"merged or removed {n_v - len(mesh.vertices)} duplicate/unused vertices")
     keep = mesh.nondegenerate_faces()
     if not keep.all():
