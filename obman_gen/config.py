@@ -62,6 +62,8 @@ class ObjectsConfig(_Section):
     include_mug: bool = False
     max_per_category: int = Field(0, ge=0)  # cap on ShapeNet models per category; 0 = all
     split_fractions: list[float] = Field(default_factory=lambda: [0.7, 0.15, 0.15])  # train, val, test
+    # user mesh folders, one [[objects.sources]] table each (keys: obman_gen/objects/sources.py)
+    sources: list[dict] = Field(default_factory=list)
 
     @field_validator("categories")
     @classmethod
@@ -78,6 +80,18 @@ class ObjectsConfig(_Section):
             raise PydanticCustomError("fractions", "must be 3 non-negative numbers (train, val, test) summing to 1")
         return v
 
+    @field_validator("sources")
+    @classmethod
+    def _sources(cls, v: list[dict]) -> list[dict]:
+        from obman_gen.objects.sources import SourceError, parse_source
+
+        for i, table in enumerate(v):
+            try:
+                parse_source(table, i)
+            except SourceError as exc:
+                raise PydanticCustomError("source", str(exc)) from None
+        return v
+
 
 class GraspsConfig(_Section):
     jobs: int = Field(1, ge=1)  # worker processes (one object per task)
@@ -87,6 +101,8 @@ class GraspsConfig(_Section):
     keep: int = Field(2, ge=1)  # grasps kept per object (ObMan: 2)
     max_penetration_mm: float = Field(2.0, ge=0)
     simulate: bool = True  # pybullet displacement of kept grasps
+    max_sim_displacement_mm: float = Field(30.0, ge=0)  # a simulated grasp that lets the object move farther is rejected; 0 = keep all
+    max_object_width_mm: float = 0.0  # objects with a wider smallest extent are recorded too large; 0 = the hand's span, < 0 = no limit
 
 
 RENDER_DEVICES = ("CPU", "CUDA", "OPTIX", "HIP", "ONEAPI", "METAL", "AUTO")
@@ -215,6 +231,8 @@ def _describe(err: dict) -> str:
         return f"{key!r} is a section ([{key}] in TOML), got {err['input']!r}"
     if not loc or (info is not None and isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel)):
         return err["msg"]  # a cross-field rule: its message names the keys
+    if err["type"] == "source":  # parse_source's message names the table and the key
+        return err["msg"]
     custom = err["type"] in ("category", "fractions", "device")
     if info is None or custom:
         return f"{key} {err['msg']}, got {err['input']!r}"
