@@ -51,6 +51,9 @@ MIN_FACES = 4
 FACE_BUDGET = 5000
 #: Voxels along the largest extent for the remesh (pitch = extent / this).
 VOXEL_DIVISIONS = 100
+#: Meshes with more faces are simplified (quadric) to this many before anything else: a grasp
+#: and a 256 px render need far fewer, and a 10M-face scan would cost minutes and gigabytes.
+MAX_INPUT_FACES = 200_000
 
 
 class MeshLoadError(RuntimeError):
@@ -355,6 +358,22 @@ def _drop_debris(mesh: trimesh.Trimesh, uv: _CornerUV, min_fraction: float = 1e-
     return mesh, int((~solid).sum())
 
 
+def _cap_faces(mesh: trimesh.Trimesh, max_faces: int, steps: list[str]) -> tuple[trimesh.Trimesh, list[str]]:
+    """``mesh`` simplified by quadric decimation to at most ``max_faces`` faces (unchanged below),
+    and what the simplification changed beyond the thresholds."""
+    n = len(mesh.faces)
+    if n <= max_faces:
+        return mesh, []
+    import fast_simplification
+
+    ref = np.asarray(mesh.extents, dtype=np.float64)
+    v, f = fast_simplification.simplify(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces),
+                                        target_reduction=1.0 - max_faces / n)
+    out = trimesh.Trimesh(v, f, process=False)
+    steps.append(f"simplified {n} -> {len(out.faces)} faces (over the {max_faces}-face budget; UVs dropped)")
+    return out, _changes(ref, None, out)
+
+
 def _changes(ref_extents: np.ndarray, ref_volume: float | None, out: trimesh.Trimesh) -> list[str]:
     """What a repair changed beyond the thresholds: extents (3,) and volume vs the reference."""
     notes = []
@@ -487,6 +506,7 @@ def repair_mesh(
     max_hole_fraction: float = 0.15,
     min_faces: int = MIN_FACES,
     strict: bool = False,
+    max_input_faces: int = MAX_INPUT_FACES,
 ) -> tuple[trimesh.Trimesh, ValidationReport]:
     """Repair a mesh into a single watertight solid (see the module docstring).
 
@@ -500,16 +520,19 @@ def repair_mesh(
             openings trigger the remesh.
         strict: a repair that changes the volume by more than MAX_VOLUME_CHANGE or an
             extent by more than MAX_EXTENT_CHANGE rejects the mesh (else: a warning).
+        max_input_faces: a mesh with more faces is first simplified to this many (its UVs are
+            then dropped; an extent change beyond MAX_EXTENT_CHANGE is reported like a repair's).
     Returns:
         (repaired mesh, report). When ``report.ok`` is False the mesh is the
         input and ``report.reason`` says why it was rejected. When
         ``report.uv_kept``, ``mesh.metadata['vt']`` (T,2) and ``['ft']`` (F,3)
         hold the UVs (OBJ-style separate indices).
     """
+    steps: list[str] = []
+    mesh, cap_notes = _cap_faces(mesh, max_input_faces, steps)
     rep = validate_mesh(mesh, min_faces=min_faces)
     if rep.reason is not None:
         return mesh, rep
-    steps: list[str] = []
     uv = _CornerUV(mesh)
     out = _clean(mesh, uv, steps)
     ref_extents = np.asarray(out.extents, dtype=np.float64)
@@ -547,7 +570,7 @@ def repair_mesh(
     final = validate_mesh(out, min_faces=min_faces)
     final.repair, final.steps, final.dropped_components = repair, steps, dropped
     if final.ok:
-        final.warnings = _changes(ref_extents, ref_volume, out)
+        final.warnings = cap_notes + _changes(ref_extents, ref_volume, out)
         if final.warnings and strict:
             final.ok = False
             final.reason = (f"repair would change the object ({'; '.join(final.warnings)}) after: "
