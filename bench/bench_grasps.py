@@ -24,9 +24,9 @@ from obman_gen.objects.manifest import build_object_manifest
 
 def default_params():
     """The planner parameters ``obman-gen grasps`` uses with the default configuration."""
-    from obman_gen.cli import _planner_params
+    from grasp_planner.planner import planner_params
 
-    return _planner_params(load_config(None))
+    return planner_params(load_config(None))
 
 
 def measure(per_category: int = 5, categories=DEFAULT_CATEGORIES, root: str | os.PathLike | None = None,

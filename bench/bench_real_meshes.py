@@ -96,14 +96,14 @@ def measure(root: Path, names: list[str] | None = None, params=None) -> dict:
     from grasp_planner.penetration import surface_distance
     from grasp_planner.report import write_grasps_sheet
     from grasp_planner.run import plan_manifest
-    from obman_gen.cli import _planner_params
+    from grasp_planner.planner import planner_params
     from obman_gen.config import load_config
     from obman_gen.hand.model import load_hand_model
     from obman_gen.objects.library import ObjectLibrary
     from obman_gen.objects.manifest import build_object_manifest
     from obman_gen.objects.sources import parse_source
 
-    params = params or _planner_params(load_config(None))
+    params = params or planner_params(load_config(None))
     src = parse_source(mesh_folder(root / "meshes", names), 0)
     man = root / "manifests"
     build_object_manifest(out_dir=man, mesh_dir=root / "assets", base_seed=0, per_category=0, mesh_sources=[src],
@@ -183,10 +183,10 @@ def main() -> None:
     names = [n for n in os.environ.get("BENCH_REAL_OBJECTS", "").split(",") if n] or None
     params = None
     if os.environ.get("BENCH_REAL_CHAINS") or os.environ.get("BENCH_REAL_STEPS"):
-        from obman_gen.cli import _planner_params
+        from grasp_planner.planner import planner_params
         from obman_gen.config import load_config
 
-        params = _planner_params(load_config(None))
+        params = planner_params(load_config(None))
         params.anneal.n_chains = int(os.environ.get("BENCH_REAL_CHAINS", params.anneal.n_chains))
         params.anneal.n_steps = int(os.environ.get("BENCH_REAL_STEPS", params.anneal.n_steps))
     out = os.environ.get("BENCH_REAL_OUT")

@@ -255,3 +255,13 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
         "t_total_s": round(time.perf_counter() - t0, 3),
     }
     return kept, stats
+
+
+def planner_params(cfg) -> PlannerParams:
+    """The planner's parameters from a configuration's ``[grasps]`` section (mm keys to metres)."""
+    g = cfg.grasps
+    p = PlannerParams(mu=g.mu, keep=g.keep, simulate=g.simulate, max_penetration=1e-3 * g.max_penetration_mm,
+                      max_sim_displacement=1e-3 * g.max_sim_displacement_mm,
+                      max_object_width=1e-3 * g.max_object_width_mm if g.max_object_width_mm else None)
+    p.anneal.n_chains, p.anneal.n_steps = g.n_chains, g.n_steps
+    return p

@@ -107,6 +107,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     for p in write_sheets(cfg, manifests, root, per_category=cfg.demo.per_category):
         print(f"wrote {p}")
     # Grasps for the first few objects of each category, then their picture and contact zones.
+    from grasp_planner.planner import planner_params
     from grasp_planner.report import write_grasps_sheet
     from grasp_planner.run import plan_manifest
     from grasp_planner.zones_run import compute_contact_zones
@@ -118,7 +119,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
            for i in lib.ids(split="train", category=c)[: cfg.demo.grasp_objects_per_category]]
     plan_manifest(manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
                   mano_dir=cfg.paths.mano_dir or None, ids=ids,
-                  jobs=cfg.demo.jobs, params=_planner_params(cfg))
+                  jobs=cfg.demo.jobs, params=planner_params(cfg))
     print(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
     compute_contact_zones(cfg, manifests, root)
     # A small dataset of the train split, then its picture and a verification pass.
@@ -142,18 +143,8 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     return 0
 
 
-def _planner_params(cfg: Config):
-    from grasp_planner.planner import PlannerParams
-
-    g = cfg.grasps
-    p = PlannerParams(mu=g.mu, keep=g.keep, simulate=g.simulate, max_penetration=1e-3 * g.max_penetration_mm,
-                      max_sim_displacement=1e-3 * g.max_sim_displacement_mm,
-                      max_object_width=1e-3 * g.max_object_width_mm if g.max_object_width_mm else None)
-    p.anneal.n_chains, p.anneal.n_steps = g.n_chains, g.n_steps
-    return p
-
-
 def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
+    from grasp_planner.planner import planner_params
     from grasp_planner.run import plan_manifest
 
     manifests = Path(cfg.paths.manifests_dir)
@@ -161,7 +152,7 @@ def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
         manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
         mano_dir=cfg.paths.mano_dir or None,
         split=args.split, category=args.category, ids=args.objects, limit=args.limit, jobs=args.jobs or cfg.grasps.jobs,
-        params=_planner_params(cfg), force=args.force,
+        params=planner_params(cfg), force=args.force,
     )
     write_resolved_config(cfg, manifests / "grasps")
     return 0 if summary.failed == 0 else 1  # the summary line says how many failed and why is in failed.jsonl

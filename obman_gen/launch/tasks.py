@@ -84,7 +84,7 @@ _GRASP_WORKER: dict[str, Any] = {}
 def _run_grasps(cfg: Config, task: Task, report: Report) -> TaskResult:
     from grasp_planner import run as grun
     from grasp_planner.grasp_file import grasp_path
-    from obman_gen.cli import _planner_params
+    from grasp_planner.planner import planner_params
 
     manifests = Path(cfg.paths.manifests_dir)
     grasps_dir = manifests / "grasps"
@@ -92,7 +92,7 @@ def _run_grasps(cfg: Config, task: Task, report: Report) -> TaskResult:
     if _GRASP_WORKER.get("init") != init:  # the hand and library load once per worker process
         grun._init_worker(*init)
         _GRASP_WORKER["init"] = init
-    params = _planner_params(cfg)
+    params = planner_params(cfg)
     params.vhacd_cache_dir = str(grasps_dir / ".vhacd_cache")
     res = TaskResult(key=task.key, ok=True)
     lib, model = grun._WORKER["lib"], grun._WORKER["model"]

@@ -40,7 +40,7 @@ from scipy import ndimage
 from scipy.sparse import csgraph
 
 #: Bumped when repair results change, so cached repaired meshes are rebuilt.
-REPAIR_VERSION = 2  # 2: every body kept, volume/extent changes reported
+REPAIR_VERSION = 3  # 2: every body kept, volume/extent changes reported; 3: face budget
 #: Relative volume change of a repair above which it is reported (or rejected when strict).
 MAX_VOLUME_CHANGE = 0.01
 #: Relative change of any bounding-box extent above which it is reported (or rejected).
