@@ -111,22 +111,23 @@ def small_disk(tmp_path, monkeypatch):
 
 
 def test_disk_full_at_the_start_then_a_rerun_completes_the_dataset_files(planned, small_disk):
-    from obman_gen.hand import load_hand_model
     from render.shard import render_shard
 
     out = small_disk.path / "ds"
     cfg = _cfg(planned, out, n=1)
-    models = {side: load_hand_model(side) for side in ("right", "left")}
+    from obman_gen.assets import embedded_hand_bytes
+
+    shipped = {side: embedded_hand_bytes(side) for side in ("right", "left")}
     # Room for the first hand file only: the export stops half way.
-    small_disk.set_free(Path(models["right"].path).stat().st_size + 256 * 1024)
+    small_disk.set_free(len(shipped["right"]) + 256 * 1024)
     with pytest.raises((OSError, RuntimeError), match="No space left"):
         render_shard(cfg, 0, progress=False, in_process=True)
     small_disk.set_free(64 << 20)
     s = render_shard(cfg, 0, progress=False, in_process=True)
     assert s.rendered == 1 and not s.failed
-    for side, m in models.items():  # the rerun skipped the export: the left file was never written
+    for side, content in shipped.items():  # the rerun skipped the export: the left file was never written
         exported = out / "hand_model" / f"EMBEDDED_{side.upper()}.pkl"
-        assert exported.is_file() and exported.read_bytes() == Path(m.path).read_bytes(), side
+        assert exported.is_file() and exported.read_bytes() == content, side
     rep = verify_dataset(out)
     assert rep.ok, rep.problems
 
