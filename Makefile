@@ -33,7 +33,7 @@ $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; obman-gen needs Python 3.11 (bpy 5.0.1 has no other wheel)"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test,fast]'
+	$(PY) -m pip install -q -e '.[all,test,fast]'
 	touch $(STAMP)
 
 demo: setup

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 import traceback
@@ -19,6 +20,8 @@ from obman_gen.atomic import write_text
 from obman_gen.hand.model import HandModel, load_hand_model
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.seeding import derive_rng, derive_seed
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -174,7 +177,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
                 bar.update(1)
     bar.close()
     for f in failures[:10]:
-        print(f"grasps: {f['object_id']} failed: {f['error']}")
+        log.warning(f"grasps: {f['object_id']} failed: {f['error']}")
     if failures:
         fail_path = grasps_dir / "failed.jsonl"
         old = fail_path.read_text() if fail_path.is_file() else ""
@@ -183,5 +186,5 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
     summary = GraspRunSummary(objects=len(todo_ids), planned=len(results), resumed=resumed, failed=len(failures),
                               kept=kept, objects_with_2=with2, share_eps_positive=eps_pos / max(kept, 1),
                               seconds=time.perf_counter() - t0)
-    print(summary)
+    log.info("%s", summary)
     return summary

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import logging
 import numpy as np
 
 from grasp_planner.contact_zones import vertex_contact_share, write_contact_zones, zones_from_share
@@ -10,6 +11,8 @@ from grasp_planner.grasp_file import check_compatible, grasp_path, read_grasp_fi
 from grasp_planner.object_field import ObjectField
 from obman_gen.hand.model import load_hand_model
 from obman_gen.objects.library import ObjectLibrary
+
+log = logging.getLogger(__name__)
 
 
 def compute_contact_zones(cfg, manifests_dir: Path, picture_dir: Path | None = None,
@@ -38,6 +41,6 @@ def compute_contact_zones(cfg, manifests_dir: Path, picture_dir: Path | None = N
     from obman_gen.viz.sheets import contact_zones_sheet
 
     pic = contact_zones_sheet(model, share, zones, (picture_dir or manifests_dir) / "contact_zones.png")
-    print(f"contact zones: {len(zones)} zones ({', '.join(z['name'] for z in doc['zones'])}) over {n} grasps; "
-          f"wrote {manifests_dir / 'contact_zones.json'} and {pic}")
+    log.info(f"contact zones: {len(zones)} zones ({', '.join(z['name'] for z in doc['zones'])}) over {n} grasps; "
+             f"wrote {manifests_dir / 'contact_zones.json'} and {pic}")
     return doc

@@ -1,19 +1,28 @@
 """The ``obman-gen`` command line: one entry point for every stage.
 
-    obman-gen [--config FILE] [--set section.key=value ...] COMMAND
+    obman-gen [-v|-q] [--config FILE] [--set section.key=value ...] COMMAND [--json]
 
-Commands: config, hand, assets, sheets, demo.
+Building the parser imports nothing heavy (``--help`` is fast); each command imports its
+stage when it runs and first checks that the stage's pip extra is installed.
+Messages go through :mod:`logging` (stdout; stderr with ``--json``, whose summary is stdout).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import logging
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from obman_gen.config import Config, config_toml, load_config, write_resolved_config
+from obman_gen import __version__
 from obman_gen.errors import UserError
+from obman_gen.extras import require
+
+if TYPE_CHECKING:  # pydantic is imported when a command runs, not for --help
+    from obman_gen.config import Config
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +33,20 @@ def _hand(cfg: Config, side: str | None = None):
     return load_hand_model(side or cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
 
 
+def _print_json(doc: Any) -> None:
+    """A command's machine-readable summary: one JSON document on stdout."""
+    sys.stdout.write(json.dumps(doc, indent=2, default=str) + "\n")
+
+
+def _write_resolved_config(cfg: Config, out: Path) -> None:
+    from obman_gen.config import write_resolved_config
+
+    write_resolved_config(cfg, out)
+
+
 def cmd_config(cfg: Config, args: argparse.Namespace) -> int:
+    from obman_gen.config import config_toml
+
     sys.stdout.write(config_toml(cfg))
     return 0
 
@@ -53,24 +75,23 @@ def export_hand(cfg: Config, out_dir: Path) -> dict[str, Path]:
 def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     if args.rebuild:  # maintainers: regenerate the shipped embedded hand and body
-        import logging
-
+        require("grasps", "hand --rebuild")
         from obman_gen.assets.rebuild import rebuild_assets
 
-        logging.basicConfig(level=logging.INFO, format="%(message)s")
         manifest = rebuild_assets(args.out) if args.out else rebuild_assets()
-        print(f"embedded assets {manifest['version']}: " + ", ".join(
+        log.info(f"embedded assets {manifest['version']}: " + ", ".join(
             f"{name} ({e['vertices']} vertices, sha256 {e['sha256'][:12]})" for name, e in manifest["files"].items()))
         return 0
     out = Path(args.out or Path(cfg.paths.assets_dir) / "hand_model")
     written = export_hand(cfg, out)
     model = _hand(cfg)
-    print(f"hand: {model.source} ({', '.join(str(p) for p in written.values())}); "
+    log.info(f"hand: {model.source} ({', '.join(str(p) for p in written.values())}); "
           f"{model.n_verts} vertices, {len(model.faces)} faces; {time.perf_counter() - t0:.1f} s")
     return 0
 
 
 def build_assets(cfg: Config, manifests_dir: Path, assets_dir: Path, per_category: int | None = None):
+    require("grasps", "assets")
     from obman_gen.objects.manifest import build_object_manifest
 
     export_hand(cfg, assets_dir / "hand_model")
@@ -85,7 +106,7 @@ def build_assets(cfg: Config, manifests_dir: Path, assets_dir: Path, per_categor
         split_fractions=tuple(cfg.objects.split_fractions),
         max_per_category=cfg.objects.max_per_category or None,
     )
-    write_resolved_config(cfg, manifests_dir)
+    _write_resolved_config(cfg, manifests_dir)
     return summary
 
 
@@ -95,6 +116,7 @@ def cmd_assets(cfg: Config, args: argparse.Namespace) -> int:
 
 
 def write_sheets(cfg: Config, manifests_dir: Path, out_dir: Path, per_category: int = 4) -> list[Path]:
+    require("grasps", "sheets")
     from obman_gen.objects.library import ObjectLibrary
     from obman_gen.viz.sheets import hand_sheet, objects_sheet
 
@@ -107,7 +129,7 @@ def write_sheets(cfg: Config, manifests_dir: Path, out_dir: Path, per_category: 
 def cmd_sheets(cfg: Config, args: argparse.Namespace) -> int:
     out = Path(args.out or cfg.paths.out_dir)
     for p in write_sheets(cfg, Path(cfg.paths.manifests_dir), out):
-        print(f"wrote {p}")
+        log.info(f"wrote {p}")
     return 0
 
 
@@ -118,7 +140,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     manifests = root / "manifests"
     build_assets(cfg, manifests, root / "assets", per_category=cfg.demo.per_category)
     for p in write_sheets(cfg, manifests, root, per_category=cfg.demo.per_category):
-        print(f"wrote {p}")
+        log.info(f"wrote {p}")
     # Grasps for the first few objects of each category, then their picture and contact zones.
     from grasp_planner.report import write_grasps_sheet
     from grasp_planner.run import plan_manifest
@@ -132,7 +154,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     plan_manifest(manifests / "objects.jsonl", manifests / "grasps", cfg.seed, side=cfg.hand.side,
                   mano_dir=cfg.paths.mano_dir or None, ids=ids,
                   jobs=cfg.demo.jobs, params=_planner_params(cfg))
-    print(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
+    log.info(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
     compute_contact_zones(cfg, manifests, root)
     # A small dataset of the train split, then its picture and a verification pass.
     import copy
@@ -141,17 +163,21 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     from obman_gen.viz.sheets import realism_sheet, samples_sheet
     from render.shard import render_shard
 
+    require("render", "demo")
     rcfg = copy.deepcopy(cfg)
     rcfg.paths.manifests_dir, rcfg.paths.out_dir = str(manifests), str(root / "obman")
     r = rcfg.render
     r.n_train, r.n_val, r.n_test, r.shard_size = cfg.demo.render_samples, 0, 0, cfg.demo.render_samples
     render_shard(rcfg, 0)
-    print(f"wrote {samples_sheet(root / 'obman', root / 'samples_sheet.png')}")
-    print(f"wrote {realism_sheet(root / 'obman', root / 'realism_sheet.png')}")
+    log.info(f"wrote {samples_sheet(root / 'obman', root / 'samples_sheet.png')}")
+    log.info(f"wrote {realism_sheet(root / 'obman', root / 'realism_sheet.png')}")
     rep = verify_dataset(root / "obman", hand=_hand(cfg))
-    print(f"verify: {sum(rep.samples.values())} samples, {len(rep.problems)} problems")
-    write_resolved_config(cfg, root)
-    print(f"demo: done in {time.perf_counter() - t0:.1f} s; outputs under {root}")
+    log.info(f"verify: {sum(rep.samples.values())} samples, {len(rep.problems)} problems")
+    from obman_gen.report import write_report
+
+    log.info(f"wrote {write_report(root / 'obman', root / 'report')}")
+    _write_resolved_config(cfg, root)
+    log.info(f"demo: done in {time.perf_counter() - t0:.1f} s; outputs under {root}")
     return 0
 
 
@@ -165,6 +191,7 @@ def _planner_params(cfg: Config):
 
 
 def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
+    require("grasps")
     from grasp_planner.run import plan_manifest
 
     manifests = Path(cfg.paths.manifests_dir)
@@ -174,11 +201,14 @@ def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
         split=args.split, category=args.category, ids=args.objects, limit=args.limit, jobs=args.jobs or cfg.grasps.jobs,
         params=_planner_params(cfg), force=args.force,
     )
-    write_resolved_config(cfg, manifests / "grasps")
+    _write_resolved_config(cfg, manifests / "grasps")
+    if args.json:
+        _print_json({**dataclasses.asdict(summary), "seconds_per_object": summary.seconds / max(summary.planned, 1)})
     return 0 if summary.failed < max(summary.objects, 1) else 1
 
 
 def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
+    require("grasps", "contact-zones")
     from grasp_planner.zones_run import compute_contact_zones
 
     compute_contact_zones(cfg, Path(cfg.paths.manifests_dir), Path(args.out) if args.out else None)
@@ -186,6 +216,7 @@ def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
 
 
 def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
+    require("render")
     from render.inputs import check_render_inputs
     from render.plan import load_or_create_plan, plan_from_config, shards_of
     from render.shard import record_path, render_shard
@@ -198,12 +229,19 @@ def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
     plan = load_or_create_plan(cfg)
     if args.plan:  # for cluster scripts: the shard count, without rendering
         n = len(shards_of(plan))
-        print(f"{n} shards (0..{n - 1}) in {Path(cfg.paths.manifests_dir) / 'render_plan.json'}")
+        if args.json:
+            _print_json({"shards": n, "plan": str(Path(cfg.paths.manifests_dir) / "render_plan.json")})
+        log.info(f"{n} shards (0..{n - 1}) in {Path(cfg.paths.manifests_dir) / 'render_plan.json'}")
         return 0
     ids = [args.shard] if args.shard is not None else [s.shard for s in shards_of(plan)]
-    failed = 0
-    for k in ids:
-        failed += len(render_shard(cfg, k, in_process=args.in_process).failed)
+    summaries = [render_shard(cfg, k, in_process=args.in_process) for k in ids]
+    failed = sum(len(s.failed) for s in summaries)
+    if args.json:
+        rendered, secs = sum(s.rendered for s in summaries), sum(s.seconds for s in summaries)
+        _print_json({"shards": [dataclasses.asdict(s) for s in summaries], "rendered": rendered,
+                     "resumed": sum(s.resumed for s in summaries), "failed": failed,
+                     "rejected_attempts": sum(s.rejected_attempts for s in summaries),
+                     "seconds": secs, "samples_per_second": rendered / secs if secs else 0.0})
     return 1 if failed else 0
 
 
@@ -211,36 +249,45 @@ def cmd_verify(cfg: Config, args: argparse.Namespace) -> int:
     from obman_gen.dataset.verify import verify_dataset
 
     rep = verify_dataset(args.dataset or cfg.paths.out_dir, hand=_hand(cfg), check_every=args.every)
-    for p in rep.problems[:200]:
-        print(f"  {p}")
     total = sum(rep.samples.values())
-    print(f"verify: {total} samples ({', '.join(f'{k} {v}' for k, v in rep.samples.items())}); "
+    if args.json:
+        _print_json({"ok": rep.ok and bool(total), "samples": rep.samples, "total": total,
+                     "problems": len(rep.problems), "problem_list": rep.problems})
+    for p in rep.problems[:200]:
+        log.info(f"  {p}")
+    log.info(f"verify: {total} samples ({', '.join(f'{k} {v}' for k, v in rep.samples.items())}); "
           f"{len(rep.problems)} problems")
     return 0 if rep.ok and total else 1
 
 
 def cmd_train(cfg: Config, args: argparse.Namespace) -> int:
+    require("train")
     from obman_gen.reference.train import train_main
 
-    ns = {k: v for k, v in vars(args).items() if k not in ("command", "config", "overrides")}
+    ns = {k: v for k, v in vars(args).items() if k not in _GLOBAL_ARGS}
     return train_main(ns)
 
 
 def cmd_eval(cfg: Config, args: argparse.Namespace) -> int:
+    require("train", "eval")
     from obman_gen.reference.evaluate import eval_main
 
-    ns = {k: v for k, v in vars(args).items() if k not in ("command", "config", "overrides")}
+    ns = {k: v for k, v in vars(args).items() if k not in _GLOBAL_ARGS}
     return eval_main(ns)
 
 
 def cmd_experiment(cfg: Config, args: argparse.Namespace) -> int:
+    require("train", "experiment")
     from obman_gen.reference.experiment import experiment_main
 
-    ns = {k: v for k, v in vars(args).items() if k not in ("command", "config", "overrides")}
+    ns = {k: v for k, v in vars(args).items() if k not in _GLOBAL_ARGS}
     return experiment_main(ns)
 
 
 def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
+    require("grasps" if args.stage == "grasps" else "render", f"launch {args.stage}")
+    if args.engine == "ray":
+        require("ray", "launch --engine ray")
     from obman_gen.launch import LaunchError, launch
 
     shards = None
@@ -257,7 +304,21 @@ def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
     except (LaunchError, RuntimeError, OSError, ValueError) as exc:  # missing inputs, bad settings
         print(f"obman-gen launch: {exc}", file=sys.stderr)
         return 2
+    if args.json:
+        _print_json({**dataclasses.asdict(s), "ok": s.ok,
+                     "units_per_second": s.units_done / s.seconds if s.seconds else 0.0})
     return 0 if s.ok else 1
+
+
+def cmd_report(cfg: Config, args: argparse.Namespace) -> int:
+    require("report")
+    from obman_gen.report import write_report
+
+    page = write_report(args.dataset, Path(args.out) if args.out else None, n_samples=args.samples)
+    log.info(f"wrote {page}")
+    if args.json:
+        _print_json({"page": str(page)})
+    return 0
 
 
 def _int_ranges(text: str) -> list[int]:
@@ -281,13 +342,21 @@ COMMANDS = {
     "eval": (cmd_eval, "evaluate a checkpoint: the paper's metrics beside a mean-pose/mean-object baseline"),
     "experiment": (cmd_experiment, "train in two stages (contact loss) and evaluate: the dataset's validation table"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
+    "report": (cmd_report, "an HTML page of a dataset: counts, distributions, annotated samples, the card"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
 
+#: Namespace entries of the CLI itself, not of a command's options.
+_GLOBAL_ARGS = ("command", "config", "overrides", "verbose", "quiet", "json")
+
 
 def _config_arguments(p: argparse.ArgumentParser, suffix: str = "") -> None:
-    """--config and --set, on the main parser and (``suffix``: their own destinations, merged in
-    :func:`parse_args`) on each command, so they may come before or after the command name."""
+    """--config, --set, -v and -q, on the main parser and (``suffix``: their own destinations, merged
+    in :func:`parse_args`) on each command, so they may come before or after the command name."""
+    p.add_argument("-v", "--verbose", dest="verbose" + suffix, action="count", default=0,
+                   help="more messages (-vv: debug)")
+    p.add_argument("-q", "--quiet", dest="quiet" + suffix, action="count", default=0,
+                   help="warnings and errors only")
     p.add_argument("--config", dest="config" + suffix, default=None, metavar="FILE",
                    help="TOML configuration file (every key optional)")
     p.add_argument("--set", dest="overrides" + suffix, action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -300,11 +369,14 @@ _SUB = "_after_command"
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="obman-gen", description="Synthetic hand-object datasets in the style of ObMan.")
+    p.add_argument("--version", action="version", version=f"obman-gen {__version__}")
     _config_arguments(p)
     sub = p.add_subparsers(dest="command", required=True)
     for name, (_, help_text) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_text)
         _config_arguments(sp, _SUB)
+        if name in ("verify", "grasps", "render", "launch", "report"):
+            sp.add_argument("--json", action="store_true", help="print a summary as JSON on stdout (messages go to stderr)")
         if name in ("hand", "sheets", "demo", "contact-zones"):
             sp.add_argument("--out", help="output folder (default from the config)")
         if name == "hand":
@@ -333,21 +405,17 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--split", choices=("train", "val", "test"), help="grasps: only this split")
             sp.add_argument("--category", help="grasps: only this category")
             sp.add_argument("--limit", type=int, help="grasps: at most this many objects")
+        if name == "report":
+            sp.add_argument("dataset", help="dataset folder")
+            sp.add_argument("--out", help="output folder (default DATASET/report)")
+            sp.add_argument("--samples", type=int, default=12, help="samples in the picture grid")
         if name == "verify":
             sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
             sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")
-        if name == "train":
-            from obman_gen.reference.train import add_train_arguments
+        if name in ("train", "eval", "experiment"):
+            from obman_gen.reference import cli_args
 
-            add_train_arguments(sp)
-        if name == "eval":
-            from obman_gen.reference.evaluate import add_eval_arguments
-
-            add_eval_arguments(sp)
-        if name == "experiment":
-            from obman_gen.reference.experiment import add_experiment_arguments
-
-            add_experiment_arguments(sp)
+            getattr(cli_args, f"add_{name}_arguments")(sp)
         if name == "grasps":
             sp.add_argument("--jobs", type=int, default=0, help="worker processes (default grasps.jobs)")
             sp.add_argument("--split", choices=("train", "val", "test"))
@@ -365,8 +433,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = build_parser()
     args = parser.parse_args(argv)
     late_config, late = getattr(args, "config" + _SUB), getattr(args, "overrides" + _SUB)
-    delattr(args, "config" + _SUB)
-    delattr(args, "overrides" + _SUB)
+    for key in ("verbose", "quiet"):
+        setattr(args, key, getattr(args, key) + getattr(args, key + _SUB))
+    for key in ("config", "overrides", "verbose", "quiet"):
+        delattr(args, key + _SUB)
+    args.json = getattr(args, "json", False)
     if late_config and args.config and late_config != args.config:
         parser.error(f"--config given twice ({args.config}, {late_config})")
     args.config = late_config or args.config
@@ -379,13 +450,41 @@ def main(argv: list[str] | None = None) -> int:
     :class:`~obman_gen.errors.UserError`) is one line on stderr and exit status 2; anything
     else is a bug and keeps its traceback."""
     args = parse_args(argv)
+    handler = _log_handler(args)
     try:
+        from obman_gen.config import load_config
+
         cfg = load_config(args.config, args.overrides)
         return COMMANDS[args.command][0](cfg, args)
     except UserError as exc:
         log.debug("user error", exc_info=True)  # the traceback, for whoever enables debug logging
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    finally:
+        logging.getLogger().removeHandler(handler)
+
+
+class _Formatter(logging.Formatter):
+    """Plain messages, as the output they replace; warnings and worse say what they are."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        msg = super().format(record)
+        return msg if record.levelno < logging.WARNING else f"{record.levelname.lower()}: {msg}"
+
+
+def _log_handler(args: argparse.Namespace) -> logging.Handler:
+    """Route every logger (obman_gen, grasp_planner, render) to stdout, or stderr under --json,
+    at INFO; -v: DEBUG for our packages, -q: warnings only. Removed again when the command ends."""
+    level = logging.WARNING if args.quiet > args.verbose else logging.DEBUG if args.verbose > args.quiet else logging.INFO
+    handler = logging.StreamHandler(sys.stderr if args.json else sys.stdout)
+    handler.setFormatter(_Formatter("%(message)s"))
+    handler.setLevel(level)
+    root = logging.getLogger()
+    root.addHandler(handler)
+    root.setLevel(min(root.level or logging.WARNING, level))
+    for name in ("obman_gen", "grasp_planner", "render"):  # debug only for ours, not for every library
+        logging.getLogger(name).setLevel(level)
+    return handler
 
 
 if __name__ == "__main__":

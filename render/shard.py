@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import multiprocessing as mp
 import time
 import traceback
@@ -23,6 +24,8 @@ from obman_gen.atomic import write_json
 from obman_gen.config import Config
 from obman_gen.dataset.layout import sample_paths
 from render.plan import Shard, load_or_create_plan, plan_hash, shards_of
+
+log = logging.getLogger(__name__)
 
 
 class ShardError(RuntimeError):
@@ -171,11 +174,11 @@ def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: 
     if failed:
         write_json(out / "shards" / f"shard_{shard_id:04d}.failed.json", {str(k): v for k, v in sorted(failed.items())})
         first = min(failed)
-        print(f"shard {shard_id}: {len(failed)} samples failed; first, sample {first}: "
-              f"{failed[first].splitlines()[0]} (all in shards/shard_{shard_id:04d}.failed.json)")
+        log.warning(f"shard {shard_id}: {len(failed)} samples failed; first, sample {first}: "
+                    f"{failed[first].splitlines()[0]} (all in shards/shard_{shard_id:04d}.failed.json)")
     if all(_done(out, shard.split, i) for i in shard.indices()):
         write_completion_record(out, shard, plan, summary)
-    print(summary)
+    log.info("%s", summary)
     return summary
 
 

@@ -18,14 +18,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
+from torch.utils.data import DataLoader, Dataset
 
 from obman_gen.data import transforms as T
-from obman_gen.data.errors import ObManSampleError
+from obman_gen.data.collate import collate_obman
+from obman_gen.data.errors import DatasetNotFoundError, ObManSampleError
 from obman_gen.data.index import MetaTable, list_file_ids, list_sample_ids
 from obman_gen.data.io import read_color, read_exr_channel
 from obman_gen.data.objects import ObjectStore
@@ -97,7 +98,15 @@ class ObManDataset(Dataset):
         segmented_depth: zero depth outside hand ∪ object (obman_train's default behaviour).
         preload_meta: parse every meta at construction (default) or on access (see MetaTable).
         center_jitter / scale_jitter: augmentation magnitudes (fractions of the crop side).
+        transform: a callable applied to each sample dict after loading and the built-in crop /
+            augmentation (torchvision style: ``transform(sample) -> sample``).
+
+    Batches: samples with ``return_obj_mesh`` differ in size, so use :attr:`collate_fn`
+    (``DataLoader(ds, collate_fn=ds.collate_fn)``) or :meth:`loader`.
     """
+
+    #: The collate function for this dataset's samples (variable-size meshes become lists).
+    collate_fn = staticmethod(collate_obman)
 
     def __init__(self, root: str | os.PathLike, split: str = "train", mode: str = "all",
                  image_size: int | tuple[int, int] | None = None, crop: str = "none", augment: bool = False,
@@ -105,7 +114,8 @@ class ObManDataset(Dataset):
                  hand_model_dir: str | os.PathLike | None = None, shapenet_root: str | os.PathLike | None = None,
                  return_obj_mesh: bool = False, with_depth: bool = True, with_segm: bool = True,
                  segmented_depth: bool = False, preload_meta: bool = True,
-                 center_jitter: float = 0.1, scale_jitter: float = 0.15):
+                 center_jitter: float = 0.1, scale_jitter: float = 0.15,
+                 transform: Callable[[dict[str, Any]], dict[str, Any]] | None = None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
         if crop not in CROPS:
@@ -114,12 +124,13 @@ class ObManDataset(Dataset):
         self.split_dir = self.root / split
         meta_dir = self.split_dir / "meta"
         if not meta_dir.is_dir():
-            raise FileNotFoundError(f"{meta_dir}: no such folder (dataset root {self.root}, split {split!r})")
+            raise DatasetNotFoundError(f"{meta_dir}: no such folder (dataset root {self.root}, split {split!r})")
         self.image_size = (image_size, image_size) if isinstance(image_size, int) else \
             (None if image_size is None else (int(image_size[0]), int(image_size[1])))
         self.augment, self.n_obj_points, self.seed, self.epoch = augment, int(n_obj_points), int(seed), 0
         self.return_obj_mesh, self.with_depth, self.with_segm = return_obj_mesh, with_depth, with_segm
         self.segmented_depth = segmented_depth
+        self.transform = transform
         self.center_jitter, self.scale_jitter = center_jitter, scale_jitter
         self.image_dir, self.channel, self.exr_channel, self.depth_prefix = MODES[mode]
 
@@ -270,7 +281,12 @@ class ObManDataset(Dataset):
             self._hand_keys(out, meta, joints2d)
         if self.mode != "hand":
             self._object_keys(out, meta, sid)
-        return out
+        return self.transform(out) if self.transform is not None else out
+
+    def loader(self, batch_size: int = 1, shuffle: bool = False, **kwargs: Any) -> DataLoader:
+        """A ``torch.utils.data.DataLoader`` over this dataset with :attr:`collate_fn` (kwargs pass through)."""
+        kwargs.setdefault("collate_fn", self.collate_fn)
+        return DataLoader(self, batch_size=batch_size, shuffle=shuffle, **kwargs)
 
     def _hand_keys(self, out: dict[str, Any], meta: dict[str, Any], joints2d: np.ndarray) -> None:
         j3, v3 = meta["coords_3d"], meta["verts_3d"]

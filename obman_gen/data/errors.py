@@ -1,7 +1,9 @@
-"""The loader's one exception type."""
+"""The loader's exception types."""
 from __future__ import annotations
 
 import os
+
+from obman_gen.errors import UserError
 
 
 class ObManSampleError(RuntimeError):
@@ -20,3 +22,7 @@ class ObManSampleError(RuntimeError):
     @classmethod
     def at(cls, index: int, path: str | os.PathLike, problem: str) -> "ObManSampleError":
         return cls(f"sample {index:08d}: {path}: {problem}", index=index, path=path)
+
+
+class DatasetNotFoundError(UserError, FileNotFoundError):
+    """The dataset root or split folder is not there (a user's path, reported as one line)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -23,6 +24,8 @@ from obman_gen.errors import UserError
 
 from .progress import Progress
 from .tasks import Task, TaskResult, absolute_paths, grasp_tasks, render_tasks
+
+log = logging.getLogger(__name__)
 
 STAGES = ("grasps", "render")
 ENGINES = ("local", "ray")
@@ -119,7 +122,7 @@ def launch(cfg: Config, stage: str, engine: str = "local", *, address: str | Non
     summary = LaunchSummary(stage=stage, engine=engine, tasks=len(tasks), skipped=skipped, units_done=0)
     if not tasks:
         summary.seconds = time.perf_counter() - t0
-        print(summary)
+        log.info("%s", summary)
         return summary
     bar = Progress(total=total, unit=unit, desc=f"{stage} ({engine})", enabled=progress)
     try:
@@ -152,15 +155,15 @@ def launch(cfg: Config, stage: str, engine: str = "local", *, address: str | Non
     _record_failures(cfg, stage, [(by_key[k], results[k]) for k in summary.failed_tasks], unit_failures)
     summary.seconds = time.perf_counter() - t0
     for key in summary.failed_tasks[:10]:
-        print(f"{key} failed: {results[key]}")
+        log.warning(f"{key} failed: {results[key]}")
     if stage == "grasps":
         from grasp_planner.run import count_kept
 
         ids = [oid for t in tasks for oid in t.items]
         kept, with2, eps = count_kept(Path(cfg.paths.manifests_dir) / "grasps", ids)
-        print(f"grasps: {kept} grasps kept for the {len(ids)} objects launched, {with2} objects with 2, "
-              f"{100 * eps / max(kept, 1):.0f}% with epsilon > 0")
-    print(summary)
+        log.info(f"grasps: {kept} grasps kept for the {len(ids)} objects launched, {with2} objects with 2, "
+                 f"{100 * eps / max(kept, 1):.0f}% with epsilon > 0")
+    log.info("%s", summary)
     return summary
 
 

@@ -20,6 +20,15 @@ millimetres internally (see :mod:`.losses`). Predictions live in the *hand-relat
 the Blender camera axes (x right, y up, -z forward) translated so that the ground-truth wrist
 (keypoint 0) is the origin.
 """
-from obman_gen.reference.model import HandObjectNet
+from __future__ import annotations
 
 __all__ = ["HandObjectNet"]
+
+
+def __getattr__(name: str):
+    # Lazy: the CLI's parser imports .cli_args, which must not pull torch and trimesh in.
+    if name == "HandObjectNet":
+        from obman_gen.reference.model import HandObjectNet
+
+        return HandObjectNet
+    raise AttributeError(f"module 'obman_gen.reference' has no attribute {name!r}")

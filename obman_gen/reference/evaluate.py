@@ -17,8 +17,8 @@ simulation displacement mm).
 """
 from __future__ import annotations
 
-import argparse
 import json
+import logging
 import math
 import os
 import time
@@ -28,10 +28,13 @@ from typing import Any, Callable, Iterable, Mapping
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from obman_gen.reference.cli_args import add_eval_arguments  # noqa: F401  (light: the CLI's --help)
 from obman_gen.reference.losses import hand_relative_targets
 from obman_gen.reference.metrics import (GRAVITY, METRICS, PAPER_OBMAN, MetricAccumulator, hand_error_mm,
                                          object_chamfer, physics_metrics)
 from obman_gen.reference.train import collate, load_checkpoint_model, open_dataset, prepare_batch
+
+log = logging.getLogger(__name__)
 
 Predictor = Callable[[Mapping[str, Any], Mapping[str, torch.Tensor]], Mapping[str, Any]]
 
@@ -176,7 +179,7 @@ def evaluate(checkpoint, dataset_root, split: str = "test", out_dir=None, batch_
     (out_dir / "metrics.md").write_text(md)
     doc["out_dir"] = str(out_dir)
     if verbose:
-        print(md)
+        log.info(md)
     return doc
 
 
@@ -184,27 +187,12 @@ EVAL_ARGS = ("checkpoint", "dataset_root", "split", "out_dir", "batch_size", "de
              "max_samples", "max_physics_samples", "num_workers", "image_size", "crop")
 
 
-def add_eval_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("checkpoint")
-    p.add_argument("dataset_root")
-    p.add_argument("--split", default="test")
-    p.add_argument("--out-dir", dest="out_dir", default=None)
-    p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--no-physics", dest="physics", action="store_false", default=True)
-    p.add_argument("--no-simulate", dest="simulate", action="store_false", default=True)
-    p.add_argument("--max-samples", dest="max_samples", type=int, default=None)
-    p.add_argument("--max-physics-samples", dest="max_physics_samples", type=int, default=None)
-    p.add_argument("--num-workers", dest="num_workers", type=int, default=0)
-    return p
-
-
 def eval_main(args=None, **kwargs) -> int:
     """Entry point: ``args`` an argparse Namespace, a dict, a list of CLI strings, or None (sys.argv)."""
     from obman_gen.reference.train import entry_kwargs
 
     doc = evaluate(**entry_kwargs(args, kwargs, add_eval_arguments, "obman-gen eval-reference", EVAL_ARGS))
-    print(f"wrote {Path(doc['out_dir']) / 'metrics.json'} and metrics.md")
+    log.info(f"wrote {Path(doc['out_dir']) / 'metrics.json'} and metrics.md")
     return 0
 
 

@@ -18,12 +18,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 from obman_gen.atomic import write_json, write_text
+from obman_gen.reference.cli_args import add_experiment_arguments  # noqa: F401  (light: the CLI's --help)
+
+log = logging.getLogger(__name__)
 
 # Metric keys of .evaluate (see .metrics.METRICS), in the table's column order.
 ROWS = ("hand_error_mm", "object_chamfer_mm", "object_chamfer_mm2", "penetration_mm", "intersection_cm3",
@@ -70,7 +74,7 @@ def run_experiment(dataset_root, run_dir, *, epochs: int = 20, contact_epochs: i
         res = train(dataset_root, out, epochs=n_epochs, contact_weight=mu, resume=True, **common)
         times[name] = time.perf_counter() - ts
         if verbose:
-            print(f"experiment: {name} at epoch {res['epoch']} ({times[name]:.0f} s this call)")
+            log.info(f"experiment: {name} at epoch {res['epoch']} ({times[name]:.0f} s this call)")
     evals = {}
     for name, (out, _, _) in stages.items():
         mfile = out / f"eval_{split}" / "metrics.json"
@@ -84,7 +88,7 @@ def run_experiment(dataset_root, run_dir, *, epochs: int = 20, contact_epochs: i
     write_json(run_dir / "results.json", doc)
     write_text(run_dir / "results.md", results_markdown(doc))
     if verbose:
-        print(results_markdown(doc))
+        log.info(results_markdown(doc))
     return doc
 
 
@@ -145,26 +149,6 @@ def results_markdown(doc: dict[str, Any]) -> str:
               f"- contact loss: hand error {100 * c['contact_keeps_hand_error']['relative_change']:+.1f}% "
               f"(target ≤ +5%): {'pass' if c['contact_keeps_hand_error']['pass'] else 'FAIL'}", ""]
     return "\n".join(lines) + "\n"
-
-
-def add_experiment_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("dataset_root")
-    p.add_argument("run_dir")
-    p.add_argument("--epochs", type=int, default=20, help="stage 1 epochs (no contact loss)")
-    p.add_argument("--contact-epochs", dest="contact_epochs", type=int, default=5)
-    p.add_argument("--contact-weight", dest="contact_weight", type=float, default=10.0)
-    p.add_argument("--no-control", dest="control", action="store_false", default=True)
-    p.add_argument("--image-size", dest="image_size", type=int, default=128)
-    p.add_argument("--batch-size", dest="batch_size", type=int, default=16)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--split", default="test")
-    p.add_argument("--num-workers", dest="num_workers", type=int, default=0)
-    p.add_argument("--max-physics-samples", dest="max_physics_samples", type=int, default=100)
-    p.add_argument("--no-simulate", dest="simulate", action="store_false", default=True)
-    p.add_argument("--no-augment", dest="augment", action="store_false", default=True)
-    p.add_argument("--contact-reduction", dest="contact_reduction", choices=("sum", "mean"), default="sum")
-    p.add_argument("--seed", type=int, default=0)
-    return p
 
 
 def experiment_main(args: argparse.Namespace | dict) -> int:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import pickle
@@ -34,9 +35,12 @@ import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from obman_gen.hand.model import HandModel, load_hand_file, load_hand_model
+from obman_gen.reference.cli_args import add_train_arguments  # noqa: F401  (light: the CLI's --help)
 from obman_gen.reference.contact_loss import ContactLoss
 from obman_gen.reference.losses import HandObjectLoss, hand_relative_targets
 from obman_gen.reference.model import HandObjectNet
+
+logger = logging.getLogger(__name__)
 
 BATCH_KEYS = ("image", "joints3d", "verts3d", "obj_points")
 CHECKPOINT_VERSION = 1
@@ -130,8 +134,7 @@ def resolve_contact_zones(spec, dataset_root, hand_model: HandModel) -> tuple[li
             zones = [list(map(int, z["vertex_ids"])) for z in doc["zones"]]
             sha = doc.get("hand", {}).get("sha256")
             if sha and hand_model.sha256 and sha != hand_model.sha256:
-                print(f"warning: {p} was computed on another hand model (sha256 {sha[:12]} != {hand_model.sha256[:12]})",
-                      file=sys.stderr)
+                logger.warning(f"{p} was computed on another hand model (sha256 {sha[:12]} != {hand_model.sha256[:12]})")
             if any(max(z) >= hand_model.n_verts for z in zones if z):
                 raise ValueError(f"{p}: zone vertex ids exceed the hand's {hand_model.n_verts} vertices")
             return zones, str(p)
@@ -378,10 +381,9 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
-    ckpt_dir = out_dir / "checkpoints"
-    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = out_dir / "checkpoints"  # created once the datasets open: a bad path leaves nothing behind
     last = ckpt_dir / "last.pt"
-    log = print if verbose else (lambda *a, **k: None)
+    log = logger.info if verbose else (lambda *a, **k: None)
     torch.manual_seed(seed)
 
     ckpt = read_checkpoint(last) if resume and last.is_file() else None
@@ -402,6 +404,7 @@ def train(dataset_root, out_dir, image_size: int = 256, batch_size: int = 8, epo
             val_dataset = None
     if val_dataset is not None and len(val_dataset) == 0:
         val_dataset = None
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
 
     if ckpt is not None:
         model, _ = load_checkpoint_model(ckpt, dataset_root, hand_model)
@@ -528,35 +531,11 @@ def entry_kwargs(args, kwargs: Mapping[str, Any], add_arguments, prog: str, allo
     return kw
 
 
-def add_train_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of :func:`train_main` (for the CLI to reuse)."""
-    p.add_argument("dataset_root")
-    p.add_argument("out_dir")
-    p.add_argument("--image-size", dest="image_size", type=int, default=256)
-    p.add_argument("--batch-size", dest="batch_size", type=int, default=8)
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--contact-weight", dest="contact_weight", type=float, default=0.0)
-    p.add_argument("--lambda-r", dest="lambda_r", type=float, default=0.5)
-    p.add_argument("--contact-zones", dest="contact_zones", default=None, help="contact_zones.json, or 'tips'")
-    p.add_argument("--contact-reduction", dest="contact_reduction", choices=("sum", "mean"), default="sum")
-    p.add_argument("--pretrained", default=None, help="torchvision ResNet-18 state dict (.pth)")
-    p.add_argument("--freeze-bn", dest="freeze_bn", action=argparse.BooleanOptionalAction, default=None)
-    p.add_argument("--object-mode", dest="object_mode", choices=("joint", "normalized", "hand_relative"), default="joint")
-    p.add_argument("--no-resume", dest="resume", action="store_false", default=True)
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--num-workers", dest="num_workers", type=int, default=0)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-steps-per-epoch", dest="max_steps_per_epoch", type=int, default=None)
-    p.add_argument("--mano-dir", dest="mano_dir", default=None)
-    return p
-
-
 def train_main(args=None, **kwargs) -> int:
     """Entry point: ``args`` an argparse Namespace, a dict, a list of CLI strings, or None (sys.argv)."""
     res = train(**entry_kwargs(args, kwargs, add_train_arguments, "obman-gen train-reference", TRAIN_ARGS))
-    print(f"trained to epoch {res['epoch']} in {res['time_s']:.0f} s; last checkpoint {res['last_checkpoint']}; "
-          f"curves {Path(res['out_dir']) / 'loss_curves.png'}")
+    logger.info(f"trained to epoch {res['epoch']} in {res['time_s']:.0f} s; last checkpoint {res['last_checkpoint']}; "
+                f"curves {Path(res['out_dir']) / 'loss_curves.png'}")
     return 0
 
 
