@@ -27,9 +27,16 @@ class MissingExtraError(UserError, ImportError):
     """An optional stage's packages are not installed."""
 
 
+def _found(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a finder that refuses the name (or a broken install)
+        return False
+
+
 def missing(extra: str) -> list[str]:
     """The import names of ``extra`` that cannot be found."""
-    return [m for m in EXTRAS[extra] if importlib.util.find_spec(m) is None]
+    return [m for m in EXTRAS[extra] if not _found(m)]
 
 
 def require(extra: str, what: str | None = None) -> None:
