@@ -173,7 +173,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     log.info(f"wrote {realism_sheet(root / 'obman', root / 'realism_sheet.png')}")
     rep = verify_dataset(root / "obman", hand=_hand(cfg))
     log.info(f"verify: {sum(rep.samples.values())} samples, {len(rep.problems)} problems")
-    from obman_gen.report import write_report
+    from obman_gen.viz.report import write_report
 
     log.info(f"wrote {write_report(root / 'obman', root / 'report')}")
     _write_resolved_config(cfg, root)
@@ -312,7 +312,7 @@ def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
 
 def cmd_report(cfg: Config, args: argparse.Namespace) -> int:
     require("report")
-    from obman_gen.report import write_report
+    from obman_gen.viz.report import write_report
 
     page = write_report(args.dataset, Path(args.out) if args.out else None, n_samples=args.samples)
     log.info(f"wrote {page}")
