@@ -9,8 +9,10 @@ from pathlib import Path
 import cv2
 import pytest
 
+from obman_gen.atomic import write_pickle
 from obman_gen.cli import main
 from obman_gen.data.fabricate import fabricate_dataset
+from obman_gen.safe_pickle import safe_load
 
 
 class _Page(HTMLParser):
@@ -34,6 +36,14 @@ def ds(tmp_path_factory) -> Path:
     fabricate_dataset(root, "train", range(5))
     fabricate_dataset(root, "val", range(2), seed=1)
     (root / "dataset_card.json").write_text(json.dumps({"obman_gen_version": "test", "base_seed": 7}))
+    # The renderer's provenance keys (docs/dataset_format.md) on the train metas.
+    for k, meta_path in enumerate(sorted((root / "train" / "meta").glob("*.pkl"))):
+        meta = safe_load(meta_path)
+        meta.update(hand_pixels=900 + 100 * k, obj_pixels=1500 - 50 * k, obj_visibility_ratio=0.5 + 0.1 * k,
+                    bg_path=f"backgrounds/bg_{k % 2}.jpg",
+                    rejected_attempts=[{"attempt": a, "reason": "hand_pixels" if a else "obj_visibility"}
+                                       for a in range(k % 3)])
+        write_pickle(meta_path, meta)
     return root
 
 
@@ -49,13 +59,14 @@ def test_report_page_structure(ds, tmp_path, capsys):
     assert not p.links  # self-contained: no external stylesheet or script
     assert len([s for s in p.images if s.startswith("sample_")]) == 4
     assert {"dist_grasp_epsilon.png", "dist_grasp_volume.png", "dist_grasp_quality.png",
-            "dist_camera_distance.png"} <= set(p.images)
+            "dist_camera_distance.png", "dist_hand_pixels.png", "dist_obj_pixels.png", "dist_obj_visibility_ratio.png",
+            "dist_rejected_count.png", "bars_bg_path.png", "bars_rejected_attempts.png"} <= set(p.images)
     for src in p.images:
         img = cv2.imread(str(out / src), cv2.IMREAD_COLOR)
         assert img is not None and img.size, src
     panel = cv2.imread(str(out / next(s for s in p.images if s.startswith("sample_"))))
     assert panel.shape[1] == 4 * panel.shape[0]  # RGB, keypoints, segmentation, depth
-    assert "hand_pixels" in text and "bg_path" in text  # named as absent from the fabricated meta
+    assert "Not in this dataset's meta: hand_texture" in text.replace("&#x27;", "'")  # named, not plotted
     assert "&quot;base_seed&quot;: 7" in text  # the card
     assert ">5<" in text and ">2<" in text  # split totals
 
