@@ -450,7 +450,7 @@ def main(argv: list[str] | None = None) -> int:
     :class:`~obman_gen.errors.UserError`) is one line on stderr and exit status 2; anything
     else is a bug and keeps its traceback."""
     args = parse_args(argv)
-    handler = _log_handler(args)
+    handler, restore = _log_handler(args)
     try:
         from obman_gen.config import load_config
 
@@ -460,8 +460,10 @@ def main(argv: list[str] | None = None) -> int:
         log.debug("user error", exc_info=True)  # the traceback, for whoever enables debug logging
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    finally:
+    finally:  # main() may run many times in one process (tests, notebooks): leave logging as found
         logging.getLogger().removeHandler(handler)
+        for name, level in restore.items():
+            logging.getLogger(name).setLevel(level)
 
 
 class _Formatter(logging.Formatter):
@@ -472,7 +474,7 @@ class _Formatter(logging.Formatter):
         return msg if record.levelno < logging.WARNING else f"{record.levelname.lower()}: {msg}"
 
 
-def _log_handler(args: argparse.Namespace) -> logging.Handler:
+def _log_handler(args: argparse.Namespace) -> tuple[logging.Handler, dict[str, int]]:
     """Route every logger (obman_gen, grasp_planner, render) to stdout, or stderr under --json,
     at INFO; -v: DEBUG for our packages, -q: warnings only. Removed again when the command ends."""
     level = logging.WARNING if args.quiet > args.verbose else logging.DEBUG if args.verbose > args.quiet else logging.INFO
@@ -481,10 +483,11 @@ def _log_handler(args: argparse.Namespace) -> logging.Handler:
     handler.setLevel(level)
     root = logging.getLogger()
     root.addHandler(handler)
-    root.setLevel(min(root.level or logging.WARNING, level))
+    restore = {name: logging.getLogger(name).level for name in ("", "obman_gen", "grasp_planner", "render")}
+    root.setLevel(min(root.level or logging.WARNING, max(level, logging.INFO)))
     for name in ("obman_gen", "grasp_planner", "render"):  # debug only for ours, not for every library
         logging.getLogger(name).setLevel(level)
-    return handler
+    return handler, restore
 
 
 if __name__ == "__main__":
