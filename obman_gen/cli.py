@@ -321,6 +321,15 @@ def cmd_report(cfg: Config, args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(cfg: Config, args: argparse.Namespace) -> int:
+    require("view")
+    from obman_gen.viz.rerun_view import write_recording
+
+    path = write_recording(args.dataset, args.index, split=args.split, out=args.out)
+    log.info(f"wrote {path} (open it with: rerun {path})")
+    return 0
+
+
 def _int_ranges(text: str) -> list[int]:
     out: list[int] = []
     for part in text.split(","):
@@ -343,6 +352,7 @@ COMMANDS = {
     "experiment": (cmd_experiment, "train in two stages (contact loss) and evaluate: the dataset's validation table"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
     "report": (cmd_report, "an HTML page of a dataset: counts, distributions, annotated samples, the card"),
+    "view": (cmd_view, "one sample (images, segmentation, depth, hand and object meshes, camera) as a Rerun .rrd file"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
 
@@ -409,6 +419,11 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("dataset", help="dataset folder")
             sp.add_argument("--out", help="output folder (default DATASET/report)")
             sp.add_argument("--samples", type=int, default=12, help="samples in the picture grid")
+        if name == "view":
+            sp.add_argument("dataset", help="dataset folder")
+            sp.add_argument("index", type=int, help="sample number (the file name's)")
+            sp.add_argument("--split", default="train", choices=("train", "val", "test"))
+            sp.add_argument("--out", help="the .rrd file (default DATASET/view_<split>_<index>.rrd)")
         if name == "verify":
             sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
             sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")

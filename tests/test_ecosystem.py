@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The generators' packages, made unimportable as they are in a base-only install.
 HIDDEN = ("bpy", "pybullet", "trimesh", "manifold3d", "skimage", "fast_simplification", "rtree", "networkx",
-          "matplotlib", "lmdb", "ray", "smplx", "embreex", "mathutils")
+          "matplotlib", "lmdb", "ray", "smplx", "embreex", "mathutils", "rerun")
 
 BLOCKER = f"""
 import importlib.abc, sys
@@ -79,7 +79,8 @@ print(json.dumps({"rc": rc, "n": len(ds), "meshes": len(batch["obj_verts"]), "hi
 
 
 @pytest.mark.parametrize("argv, extra", [(["grasps"], "grasps"), (["render"], "render"), (["assets"], "grasps"),
-                                         (["train", "x", "y"], "train"), (["launch", "render"], "render")])
+                                         (["train", "x", "y"], "train"), (["launch", "render"], "render"),
+                                         (["report", "x"], "report"), (["view", "x", "0"], "view")])
 def test_missing_extra_is_one_line_naming_the_install(argv, extra, tmp_path):
     res = _run("import sys; from obman_gen.cli import main; sys.exit(main(sys.argv[1:]))", *argv)
     assert res.returncode == 2, res.stderr
@@ -94,7 +95,7 @@ def test_help_imports_nothing_heavy():
 import sys
 from obman_gen.cli import build_parser
 p = build_parser()
-for cmd in ("verify", "train", "eval", "experiment", "render", "grasps", "launch", "report"):
+for cmd in ("verify", "train", "eval", "experiment", "render", "grasps", "launch", "report", "view"):
     try:
         p.parse_args([cmd, "--help"])
     except SystemExit:
