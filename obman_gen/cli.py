@@ -86,7 +86,7 @@ def cmd_hand(cfg: Config, args: argparse.Namespace) -> int:
     written = export_hand(cfg, out)
     model = _hand(cfg)
     log.info(f"hand: {model.source} ({', '.join(str(p) for p in written.values())}); "
-          f"{model.n_verts} vertices, {len(model.faces)} faces; {time.perf_counter() - t0:.1f} s")
+             f"{model.n_verts} vertices, {len(model.faces)} faces; {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -135,6 +135,8 @@ def cmd_sheets(cfg: Config, args: argparse.Namespace) -> int:
 
 def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     """The main job on embedded defaults, small: hand, objects, contact sheets."""
+    for extra in ("grasps", "render", "report"):  # before any work: the demo runs every stage
+        require(extra, "demo")
     t0 = time.perf_counter()
     root = Path(args.out or cfg.demo.out_dir)
     manifests = root / "manifests"
@@ -163,7 +165,6 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     from obman_gen.viz.sheets import realism_sheet, samples_sheet
     from render.shard import render_shard
 
-    require("render", "demo")
     rcfg = copy.deepcopy(cfg)
     rcfg.paths.manifests_dir, rcfg.paths.out_dir = str(manifests), str(root / "obman")
     r = rcfg.render
