@@ -104,7 +104,7 @@ def _panel(sample: dict[str, Any]) -> np.ndarray:
     seg = rgb.copy()
     if "segm" in sample:
         labels = sample["segm"].numpy()
-        colours = np.zeros_like(rgb)
+        colours = np.full_like(rgb, 150)  # other labelled pixels (the body): grey
         if "hand_mask" in sample:
             colours[sample["hand_mask"].numpy()] = (80, 80, 240)
         colours[labels == OBJ_LABEL] = (240, 160, 40)
@@ -120,7 +120,9 @@ def _panel(sample: dict[str, Any]) -> np.ndarray:
             norm[fg] = (255 * (1 - (d[fg] - lo) / max(hi - lo, 1e-6))).astype(np.uint8)
             depth = cv2.applyColorMap(norm, cv2.COLORMAP_VIRIDIS)
             depth[~fg] = 0
-    return np.hstack([rgb, kp, seg, depth])
+    panel = np.hstack([rgb, kp, seg, depth])
+    k = -(-192 // rgb.shape[0])  # small renders (tests, previews) are enlarged, pixels kept sharp
+    return cv2.resize(panel, None, fx=k, fy=k, interpolation=cv2.INTER_NEAREST) if k > 1 else panel
 
 
 def _skin_swatches(tones: list[np.ndarray], path: Path) -> Path:
