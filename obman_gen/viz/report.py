@@ -93,9 +93,12 @@ def _bars(counts: Counter, title: str, path: Path, top: int = 15) -> Path:
 def _panel(sample: dict[str, Any]) -> np.ndarray:
     """RGB | keypoints | segmentation overlay | depth, side by side (BGR uint8)."""
     rgb = (sample["image"].numpy().transpose(1, 2, 0)[..., ::-1] * 255).astype(np.uint8)
+    k = -(-192 // rgb.shape[0])  # small renders (tests, previews) are enlarged first, pixels kept sharp
+    big = (lambda a: np.repeat(np.repeat(a, k, 0), k, 1)) if k > 1 else (lambda a: a)
+    rgb = big(rgb)
     kp = rgb.copy()
     if "joints2d" in sample:
-        j = sample["joints2d"].numpy()
+        j = (sample["joints2d"].numpy() + 0.5) * k - 0.5  # pixel centres stay centres
         for chain, colour in zip(FINGERS, FINGER_BGR):
             pts = np.round(j[chain]).astype(np.int32)
             cv2.polylines(kp, [pts], False, colour, 1, cv2.LINE_AA)
@@ -103,16 +106,16 @@ def _panel(sample: dict[str, Any]) -> np.ndarray:
                 cv2.circle(kp, tuple(int(x) for x in p), 2, colour, -1, cv2.LINE_AA)
     seg = rgb.copy()
     if "segm" in sample:
-        labels = sample["segm"].numpy()
+        labels = big(sample["segm"].numpy())
         colours = np.full_like(rgb, 150)  # other labelled pixels (the body): grey
         if "hand_mask" in sample:
-            colours[sample["hand_mask"].numpy()] = (80, 80, 240)
+            colours[big(sample["hand_mask"].numpy())] = (80, 80, 240)
         colours[labels == OBJ_LABEL] = (240, 160, 40)
         shown = labels > 0
         seg[shown] = (0.45 * rgb[shown] + 0.55 * colours[shown]).astype(np.uint8)
     depth = np.zeros_like(rgb)
     if "depth" in sample:
-        d = sample["depth"].numpy()
+        d = big(sample["depth"].numpy())
         fg = d > 0
         if fg.any():
             lo, hi = float(d[fg].min()), float(d[fg].max())
@@ -120,9 +123,7 @@ def _panel(sample: dict[str, Any]) -> np.ndarray:
             norm[fg] = (255 * (1 - (d[fg] - lo) / max(hi - lo, 1e-6))).astype(np.uint8)
             depth = cv2.applyColorMap(norm, cv2.COLORMAP_VIRIDIS)
             depth[~fg] = 0
-    panel = np.hstack([rgb, kp, seg, depth])
-    k = -(-192 // rgb.shape[0])  # small renders (tests, previews) are enlarged, pixels kept sharp
-    return cv2.resize(panel, None, fx=k, fy=k, interpolation=cv2.INTER_NEAREST) if k > 1 else panel
+    return np.hstack([rgb, kp, seg, depth])
 
 
 def _skin_swatches(tones: list[np.ndarray], path: Path) -> Path:
