@@ -28,7 +28,7 @@ from typing import Any, Callable, Iterable, Mapping
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from obman_gen.reference.cli_args import add_eval_arguments  # noqa: F401  (light: the CLI's --help)
+from obman_gen.reference.cli_args import add_eval_arguments  # defined apart: the CLI builds its parser without torch
 from obman_gen.reference.losses import hand_relative_targets
 from obman_gen.reference.metrics import (GRAVITY, METRICS, PAPER_OBMAN, MetricAccumulator, hand_error_mm,
                                          object_chamfer, physics_metrics)

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from obman_gen.atomic import write_json, write_text
-from obman_gen.reference.cli_args import add_experiment_arguments  # noqa: F401  (light: the CLI's --help)
+from obman_gen.reference.cli_args import add_experiment_arguments  # noqa: F401  (re-exported)
 
 log = logging.getLogger(__name__)
 

@@ -35,7 +35,7 @@ import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
 from obman_gen.hand.model import HandModel, load_hand_file, load_hand_model
-from obman_gen.reference.cli_args import add_train_arguments  # noqa: F401  (light: the CLI's --help)
+from obman_gen.reference.cli_args import add_train_arguments  # defined apart: the CLI builds its parser without torch
 from obman_gen.reference.contact_loss import ContactLoss
 from obman_gen.reference.losses import HandObjectLoss, hand_relative_targets
 from obman_gen.reference.model import HandObjectNet
