@@ -353,7 +353,7 @@ COMMANDS = {
     "experiment": (cmd_experiment, "train in two stages (contact loss) and evaluate: the dataset's validation table"),
     "sheets": (cmd_sheets, "contact sheets of the hand and the object library"),
     "report": (cmd_report, "an HTML page of a dataset: counts, distributions, annotated samples, the card"),
-    "view": (cmd_view, "one sample (images, segmentation, depth, hand and object meshes, camera) as a Rerun .rrd file"),
+    "view": (cmd_view, "one sample (images, segmentation, depth, hand and object meshes) as a Rerun .rrd file"),
     "demo": (cmd_demo, "the main job on embedded defaults, small, with contact sheets"),
 }
 
@@ -387,7 +387,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp = sub.add_parser(name, help=help_text)
         _config_arguments(sp, _SUB)
         if name in ("verify", "grasps", "render", "launch", "report"):
-            sp.add_argument("--json", action="store_true", help="print a summary as JSON on stdout (messages go to stderr)")
+            sp.add_argument("--json", action="store_true",
+                            help="print a summary as JSON on stdout (messages go to stderr)")
         if name in ("hand", "sheets", "demo", "contact-zones"):
             sp.add_argument("--out", help="output folder (default from the config)")
         if name == "hand":
@@ -493,7 +494,8 @@ class _Formatter(logging.Formatter):
 def _log_handler(args: argparse.Namespace) -> tuple[logging.Handler, dict[str, int]]:
     """Route every logger (obman_gen, grasp_planner, render) to stdout, or stderr under --json,
     at INFO; -v: DEBUG for our packages, -q: warnings only. Removed again when the command ends."""
-    level = logging.WARNING if args.quiet > args.verbose else logging.DEBUG if args.verbose > args.quiet else logging.INFO
+    loudness = args.verbose - args.quiet
+    level = logging.WARNING if loudness < 0 else logging.DEBUG if loudness > 0 else logging.INFO
     handler = logging.StreamHandler(sys.stderr if args.json else sys.stdout)
     handler.setFormatter(_Formatter("%(message)s"))
     handler.setLevel(level)

@@ -8,5 +8,6 @@ from obman_gen.data.collate import collate_obman
 from obman_gen.data.dataset import ObManDataset, default_intrinsics, hand_model_file, load_hand_faces
 from obman_gen.data.errors import DatasetNotFoundError, ObManSampleError
 
-__all__ = ["DatasetNotFoundError", "ObManDataset", "ObManSampleError", "collate_obman", "default_intrinsics", "hand_model_file",
+__all__ = ["DatasetNotFoundError", "ObManDataset", "ObManSampleError",
+           "collate_obman", "default_intrinsics", "hand_model_file",
            "load_hand_faces"]
