@@ -222,8 +222,8 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
         except OSError as exc:  # a full disk fails the samples and then their record too
             where = f"the failure record {failed_path.relative_to(out)} could not be written: {exc}"
             summary.record_errors.append(f"failure record not written ({exc})")
-        print(f"shard {shard_id}: {len(failed)} samples failed; first, sample {first}: "
-              f"{failed[first].splitlines()[0]} ({where})")
+        log.warning(f"shard {shard_id}: {len(failed)} samples failed; first, sample {first}: "
+                    f"{failed[first].splitlines()[0]} ({where})")
     elif failed_path.is_file():
         failed_path.unlink()  # an earlier run's failures are resolved
     if all(_done(out, shard.split, i) for i in shard.indices()):
@@ -234,7 +234,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                                          f"written ({exc}); run the shard again to write it")
     for msg in summary.record_errors:
         log.error("shard %d: %s", shard_id, msg)
-    print(summary)
+    log.info("%s", summary)
     return summary
 
 
