@@ -15,7 +15,7 @@ CLI    := $(PY) -m obman_gen.cli $(if $(CONFIG),--config $(CONFIG)) $(foreach s,
 APT_LIBS := libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6 libgl1 libglx0 \
             libglvnd0 libxext6 libxcb1 libxau6 libxdmcp6 libbsd0
 
-.PHONY: setup apt demo test assets hand sheets grasps contact-zones render verify train eval experiment bench clean
+.PHONY: setup apt demo test test-quick assets hand sheets grasps contact-zones render verify train eval experiment bench clean
 
 setup: $(STAMP)
 
@@ -41,6 +41,10 @@ demo: setup
 
 test: setup
 	$(PY) -m pytest -q
+
+# The edit-test loop: everything but the tests marked slow (real renders, planning, builds, training).
+test-quick: setup
+	$(PY) -m pytest -q -m "not slow"
 
 hand: setup
 	$(CLI) hand

@@ -1,22 +1,48 @@
-"""Finding the worker processes a test is about to kill (from /proc, no psutil)."""
+"""Finding the worker processes a test is about to kill (from /proc, no psutil): only processes
+the test itself started (descendants of a pid it launched), never anyone else's."""
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
 
-def worker_pids(marker: bytes, parent: int | None = None, exclude: bytes = b"resource_tracker") -> list[int]:
-    """Processes whose command line contains ``marker`` but not ``exclude`` (and, if given, whose
-    parent is ``parent``), this process excepted."""
-    pids = []
+def _table() -> dict[int, tuple[int, bytes]]:
+    """pid -> (ppid, command line) for every readable process."""
+    out = {}
     for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == os.getpid():
+        if not d.name.isdigit():
             continue
         try:
             ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
             cmd = (d / "cmdline").read_bytes()
         except (OSError, IndexError, ValueError):
             continue
-        if marker in cmd and exclude not in cmd and (parent is None or ppid == parent):
-            pids.append(int(d.name))
-    return pids
+        out[int(d.name)] = (ppid, cmd)
+    return out
+
+
+def descendants(root: int, table: dict[int, tuple[int, bytes]] | None = None) -> set[int]:
+    """Every process below ``root`` in the parent tree (``root`` excluded)."""
+    table = _table() if table is None else table
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _) in table.items():
+        children.setdefault(ppid, []).append(pid)
+    found, todo = set(), [root]
+    while todo:
+        for c in children.get(todo.pop(), ()):
+            if c not in found:
+                found.add(c)
+                todo.append(c)
+    return found
+
+
+def worker_pids(marker: bytes, parent: int, exclude: bytes = b"resource_tracker",
+                direct: bool = True) -> list[int]:
+    """Processes started by ``parent`` (its children; with ``direct=False`` any descendant) whose
+    command line contains ``marker`` but not ``exclude``, this process excepted. ``parent`` is
+    required: a test kills only what it launched."""
+    table = _table()
+    below = descendants(parent, table)
+    return sorted(pid for pid in below
+                  if pid != os.getpid() and marker in table[pid][1] and exclude not in table[pid][1]
+                  and (not direct or table[pid][0] == parent))

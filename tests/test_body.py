@@ -15,6 +15,8 @@ from obman_gen.body.shape import BodyShapeParams
 from obman_gen.body.skinning import WRIST_RIGID
 from obman_gen.body.wrist import _section_segments, polar_radii
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def body(hand_model):

@@ -18,6 +18,8 @@ from obman_gen.hand.embedded.surface import HandSDF
 from obman_gen.hand.lbs import lbs
 from obman_gen.hand.schema import EXTRA_KEYS, JOINT_NAMES, OPTIONAL_KEYS, PARENTS, REQUIRED_KEYS
 
+pytestmark = pytest.mark.slow
+
 LONG = ("index", "middle", "ring", "pinky")
 
 

@@ -22,7 +22,7 @@ from obman_gen.dataset.verify import verify_dataset
 from obman_gen.objects.manifest import build_object_manifest
 from render.plan import plan_from_config
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,8 @@ from obman_gen.objects.manifest import build_object_manifest
 from obman_gen.objects.procedural import generate
 from obman_gen.seeding import derive_rng
 
+pytestmark = pytest.mark.slow
+
 
 def small_params(**kw) -> PlannerParams:
     p = PlannerParams(simulate=False, **kw)

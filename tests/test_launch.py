@@ -20,7 +20,7 @@ from obman_gen.launch import LaunchError, launch
 from obman_gen.objects.manifest import build_object_manifest
 from procs import worker_pids
 
-pytestmark = pytest.mark.timeout(900)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
 TINY_PLANNER = ("grasps.n_chains=8", "grasps.n_steps=60", "grasps.simulate=false")
 TINY_RENDER = ("render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
@@ -119,7 +119,8 @@ def test_worker_killed_mid_shard_is_retried_exact_counts(planned, tmp_path, engi
     while time.time() < deadline and not (meta_dir.is_dir() and any(meta_dir.glob("*.pkl"))):
         time.sleep(0.1)
     marker = b"ray::_ray_task" if engine == "ray" else b"multiprocessing.spawn"
-    victims = worker_pids(marker, parent=None if engine == "ray" else proc.pid)
+    # Only this test's workers: descendants of the launch it started (Ray's through its raylet).
+    victims = worker_pids(marker, parent=proc.pid, direct=engine != "ray")
     assert victims, "no worker process found to kill"
     done_at_kill = len(list(meta_dir.glob("*.pkl")))
     for pid in victims:

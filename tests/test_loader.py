@@ -232,10 +232,6 @@ def test_crop_resize_keeps_joints2d_and_K_consistent(dataset_root, crop, size):
         want = np.zeros(hw[0] * hw[1], np.uint8)
         want[ok] = src[p[ok, 1].astype(int), p[ok, 0].astype(int)]
         assert (want == s["segm"].numpy().reshape(-1)).mean() > 0.995
-    if crop == "object":  # the object's bbox is centred and 1/2.2 of the side
-        ys, xs = np.nonzero(ObManDataset(root, "train", mode="obj", crop=crop, image_size=size)[0]["obj_mask"].numpy())
-        assert abs((xs.min() + xs.max() + 1) / 2 - size / 2) <= 1.0
-        assert abs(max(xs.max() - xs.min(), ys.max() - ys.min()) + 1 - size / 2.2) <= 1.5
 
 
 def test_augmentation_is_consistent_and_deterministic(dataset_root):

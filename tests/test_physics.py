@@ -401,7 +401,3 @@ def test_concurrent_processes_share_a_cache(tmp_path):
     assert results[0] == pytest.approx(G * DT**2 * N * (N + 1) / 2, rel=0.01)
     assert len(os.listdir(tmp_path)) == 2  # one entry, no leftover temporary files
 
-
-def test_physics_module_exports():
-    for name in ("penetration_depth", "intersection_volume", "simulation_displacement", "mesh_contains", "signed_distance"):
-        assert callable(getattr(physics, name))

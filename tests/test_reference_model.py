@@ -25,6 +25,8 @@ from obman_gen.reference.metrics import object_chamfer
 from obman_gen.reference.model import HandObjectNet
 from obman_gen.reference.train import collate, prepare_batch, train
 
+pytestmark = pytest.mark.slow
+
 torch.set_num_threads(2)
 
 

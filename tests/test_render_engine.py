@@ -11,7 +11,6 @@ pytest.importorskip("bpy")
 
 from obman_gen.scene import Camera, LightingSpec, MaterialSpec, MeshSpec, SceneDescription  # noqa: E402
 
-pytestmark = pytest.mark.slow
 
 
 # -- geometry helpers ---------------------------------------------------------------------------

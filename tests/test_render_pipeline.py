@@ -23,7 +23,7 @@ from obman_gen.dataset.verify import verify_dataset
 from obman_gen.dataset.writer import read_meta
 from obman_gen.objects.manifest import build_object_manifest
 
-pytestmark = pytest.mark.timeout(600)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
 @pytest.fixture(scope="module")
@@ -251,8 +251,7 @@ def test_user_body_textures_dress_the_body(planned, tmp_path):
     out = tmp_path / "ds"
     from obman_gen.textures import TextureFolder
 
-    if not TextureFolder(folder).split("train"):
-        pytest.skip("no subject hashed into train")
+    assert TextureFolder(folder).split("train"), "no subject hashed into train: pick other subject names"
     _render(_cfg(planned, out, n=2, extra=(f"paths.body_textures_dir={json.dumps(str(folder))}",)))
     for i in range(2):
         tex = read_meta(sample_paths(out, "train", i)["meta"])["body_tex"]

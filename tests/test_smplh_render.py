@@ -25,7 +25,7 @@ from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
 
-pytestmark = pytest.mark.timeout(900)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
 HAND_SCALE = 1.04
 N = 3
