@@ -124,6 +124,39 @@ def _squeezed(hand: RigidHand, R: np.ndarray, P: np.ndarray, margin: float = 0.0
     return False
 
 
+def select_grasps(cands: list[GraspCandidate], model: HandModel, mesh: trimesh.Trimesh,
+                  params: PlannerParams) -> tuple[list[GraspCandidate], int]:
+    """The kept grasps among scored candidates, best first, and how many the penetration check rejected.
+
+    Force-closure (``epsilon > 0``), unsqueezed candidates are ranked by ``score``; a candidate within
+    ``distinct_rot`` radians and 2 cm of a kept grasp is a near-duplicate and dropped; one whose skinned
+    hand penetrates the mesh deeper than ``max_penetration`` is rejected; with ``simulate`` the rest
+    are simulated; at most ``keep`` are kept. Sets ``penetration`` (and ``sim_displacement``) on the
+    candidates it examines.
+    """
+    # Rank the force-closure grasps; the exact penetration check runs on the skinned mesh.
+    ranked = sorted((c for c in cands if c.epsilon > 0 and not c.squeezed), key=lambda c: -c.score)
+    kept: list[GraspCandidate] = []
+    n_pen_rejected = 0
+    for c in ranked:
+        if any((Rotation.from_rotvec(c.rotvec).inv() * Rotation.from_rotvec(k.rotvec)).magnitude()
+               < params.distinct_rot and np.linalg.norm(c.trans - k.trans) < 0.02 for k in kept):
+            continue
+        verts = model.forward(pose=c.mano_pose[None], trans=c.trans[None]).verts[0]
+        c.penetration = penetration_depth(verts, model.faces, mesh.vertices, mesh.faces)
+        if c.penetration > params.max_penetration:
+            n_pen_rejected += 1
+            continue
+        if params.simulate:
+            c.sim_displacement = simulation_displacement(
+                verts, model.faces, mesh.vertices, mesh.faces, gravity=params.gravity,
+                vhacd_cache_dir=params.vhacd_cache_dir)
+        kept.append(c)
+        if len(kept) >= params.keep:
+            break
+    return kept, n_pen_rejected
+
+
 def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generator,
                 params: PlannerParams | None = None) -> tuple[list[GraspCandidate], dict]:
     """Plan grasps of one watertight object mesh (object frame, metres).
@@ -172,26 +205,7 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
             c.score = float(grasp_score(c.epsilon, c.volume, c.palm_contact, len(parts)))
         cands.append(c)
 
-    # Rank the force-closure grasps; the exact penetration check runs on the skinned mesh.
-    ranked = sorted((c for c in cands if c.epsilon > 0 and not c.squeezed), key=lambda c: -c.score)
-    kept: list[GraspCandidate] = []
-    n_pen_rejected = 0
-    for c in ranked:
-        if any((Rotation.from_rotvec(c.rotvec).inv() * Rotation.from_rotvec(k.rotvec)).magnitude()
-               < params.distinct_rot and np.linalg.norm(c.trans - k.trans) < 0.02 for k in kept):
-            continue
-        verts = model.forward(pose=c.mano_pose[None], trans=c.trans[None]).verts[0]
-        c.penetration = penetration_depth(verts, model.faces, mesh.vertices, mesh.faces)
-        if c.penetration > params.max_penetration:
-            n_pen_rejected += 1
-            continue
-        if params.simulate:
-            c.sim_displacement = simulation_displacement(
-                verts, model.faces, mesh.vertices, mesh.faces, gravity=params.gravity,
-                vhacd_cache_dir=params.vhacd_cache_dir)
-        kept.append(c)
-        if len(kept) >= params.keep:
-            break
+    kept, n_pen_rejected = select_grasps(cands, model, mesh, params)
     stats = {
         "n_best_list": n, "n_executions": len(cands),
         "n_force_closure": int(sum(c.epsilon > 0 for c in cands)),
