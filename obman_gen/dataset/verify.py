@@ -3,7 +3,8 @@
 Checks per sample: every file present and decodable (JPEGs strictly: libjpeg only warns
 on a truncated or damaged file); image sizes and intrinsics those of the dataset card;
 meta keys; coords_2d equals the projection of coords_3d; label values allowed; 8-bit depth
-decodes to the EXR depth within quantisation; visibility thresholds; the MANO pose
+decodes to the EXR depth within quantisation; visibility thresholds (hand pixels, object pixels,
+object visibility); the MANO pose
 reproduces verts_3d; the object model transforms into the camera (within a tolerance that
 grows as pixels get coarser). Per dataset: the card, and the files it records by sha256
 (hand model, resolved configuration). Per shard: completion record, settings, counts and
@@ -56,6 +57,7 @@ class Expected:
     focal: float | None = None
     min_hand: int = 100
     min_ratio: float = 0.4
+    min_obj: int = 100
 
 
 class FileProblem(Exception):
@@ -158,7 +160,7 @@ def depth_segm_tolerance(width: int) -> float:
 def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int = 100,
                   min_ratio: float = 0.4, expected: Expected | None = None) -> list[str]:
     expected = expected or Expected(min_hand=min_hand, min_ratio=min_ratio)
-    min_hand, min_ratio = expected.min_hand, expected.min_ratio
+    min_hand, min_ratio, min_obj = expected.min_hand, expected.min_ratio, expected.min_obj
     p = sample_paths(root, split, index)
     where = f"{split}/{index:08d}"
     probs = [f"{where}: missing {k} ({v})" for k, v in p.items() if not v.is_file()]
@@ -213,6 +215,8 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     ratio = (ho == 100).sum() / max(n_o, 1)
     if n_hand < min_hand:
         probs.append(f"{where}: {n_hand} hand pixels < {min_hand}")
+    if n_o < min_obj:
+        probs.append(f"{where}: {n_o} object pixels (object view) < {min_obj}")
     if ratio < min_ratio - 1e-9:
         probs.append(f"{where}: object visibility {ratio:.2f} < {min_ratio}")
     try:
@@ -289,6 +293,7 @@ def _expected(root: Path, card: dict[str, Any] | None) -> Expected:
             r = tomllib.loads((root / "config.resolved.toml").read_text()).get("render", {})
     with contextlib.suppress(TypeError, ValueError):
         exp.min_hand, exp.min_ratio = int(r.get("min_hand_pixels", 100)), float(r.get("min_obj_visibility", 0.4))
+        exp.min_obj = int(r.get("min_obj_pixels", 100))
     return exp
 
 

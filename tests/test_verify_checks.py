@@ -1,0 +1,258 @@
+"""``verify`` catches what it claims: one small dataset rendered for real, and for every check a
+copy tampered so that only that check can catch it. Where the tamper would otherwise only trip
+the shard record's checksums, the record (and, for thresholds, the card) is re-signed, so the test
+proves the *consistency* check itself."""
+from __future__ import annotations
+
+import json
+import pickle
+import re
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy")
+
+from test_render_pipeline import _cfg, _render, planned  # noqa: E402,F401  (planned: the shared fixture)
+
+from obman_gen.dataset.card import sha256_file  # noqa: E402
+from obman_gen.dataset.layout import sample_paths  # noqa: E402
+from obman_gen.dataset.verify import depth_segm_tolerance, verify_dataset  # noqa: E402
+from obman_gen.dataset.writer import read_meta  # noqa: E402
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+
+N = 3
+SIZE = 48
+
+
+@pytest.fixture(scope="module")
+def rendered(planned, tmp_path_factory, hand_model):  # noqa: F811
+    out = tmp_path_factory.mktemp("verify") / "ds"
+    s = _render(_cfg(planned, out, n=N, extra=(f"render.width={SIZE}", f"render.height={SIZE}")))
+    assert s.rendered == N
+    rep = verify_dataset(out, hand=hand_model)
+    assert rep.ok, rep.problems
+    return out
+
+
+@pytest.fixture
+def ds(rendered, tmp_path) -> Path:
+    dst = tmp_path / "ds"
+    shutil.copytree(rendered, dst)
+    return dst
+
+
+def _record(root: Path) -> tuple[Path, dict]:
+    p = root / "shards" / "shard_0000.json"
+    return p, json.loads(p.read_text())
+
+
+def _resign(root: Path, index: int) -> None:
+    """Rewrite the shard record's checksums of one sample's files as they now are."""
+    p, rec = _record(root)
+    paths = sample_paths(root, "train", index)
+    rec["meta_sha256"][str(index)] = sha256_file(paths["meta"])
+    rec["file_sha256"][str(index)] = {k: sha256_file(v) for k, v in paths.items() if k != "meta" and v.is_file()}
+    p.write_text(json.dumps(rec))
+
+
+def _set_threshold(root: Path, key: str, value) -> None:
+    """The dataset (card and shard record alike) claims another render threshold."""
+    card_p = root / "dataset_card.json"
+    card = json.loads(card_p.read_text())
+    card["settings"]["render"][key] = value
+    card_p.write_text(json.dumps(card))
+    p, rec = _record(root)
+    rec["settings"]["render"][key] = value
+    p.write_text(json.dumps(rec))
+
+
+def _edit_meta(root: Path, index: int, fn) -> None:
+    p = sample_paths(root, "train", index)["meta"]
+    meta = read_meta(p)
+    fn(meta)
+    p.write_bytes(pickle.dumps(meta, protocol=2))
+    _resign(root, index)
+
+
+def _segm(root: Path, index: int) -> np.ndarray:
+    return cv2.imread(str(sample_paths(root, "train", index)["segm"]), cv2.IMREAD_UNCHANGED)
+
+
+def _write_png(root: Path, index: int, key: str, img: np.ndarray) -> None:
+    assert cv2.imwrite(str(sample_paths(root, "train", index)[key]), img)
+    _resign(root, index)
+
+
+def _only(root: Path, pattern: str, hand=None, n: int = 1) -> list[str]:
+    """verify finds problems, every one matching ``pattern`` (so no other check caught the tamper)."""
+    probs = verify_dataset(root, hand=hand).problems
+    assert probs, f"verify missed it ({pattern})"
+    assert all(re.search(pattern, p) for p in probs), probs
+    assert len(probs) == n, probs
+    return probs
+
+
+def _visible(root: Path, index: int) -> tuple[int, int, int]:
+    """hand pixels (HO), object pixels in O, object pixels in HO: as verify counts them."""
+    s = _segm(root, index)  # cv2 order: channel 0 = HO, 1 = H, 2 = O (as verify reads it)
+    return int(np.isin(s[..., 0], (21, 22, 23, 24)).sum()), int((s[..., 2] == 100).sum()), int((s[..., 0] == 100).sum())
+
+
+# -------------------------------------------------------------------- labels
+def test_unknown_label(ds):
+    s = _segm(ds, 0)
+    ys, xs = np.nonzero(s[..., 0] > 0)  # a foreground pixel: the depth foreground still agrees
+    s[ys[0], xs[0], 0] = 50
+    _write_png(ds, 0, "segm", s)
+    _only(ds, r"^train/00000000: segmentation has labels outside the ObMan set: \[50\]$")
+
+
+def test_object_in_hand_view(ds):
+    s = _segm(ds, 1)
+    ys, xs = np.nonzero(s[..., 1] > 0)
+    s[ys[0], xs[0], 1] = 100
+    _write_png(ds, 1, "segm", s)
+    _only(ds, r"^train/00000001: object label in the hand-only view$")
+
+
+def test_hand_in_object_view(ds):
+    s = _segm(ds, 0)
+    ys, xs = np.nonzero(s[..., 2] == 100)
+    s[ys[0], xs[0], 2] = 22
+    _write_png(ds, 0, "segm", s)
+    _only(ds, r"^train/00000000: hand label in the object-only view$")
+
+
+# -------------------------------------------------------------------- visibility thresholds
+def test_too_few_hand_pixels(ds):
+    counts = [_visible(ds, i)[0] for i in range(N)]
+    k = int(np.argmin(counts))
+    _set_threshold(ds, "min_hand_pixels", counts[k] + 1)
+    _only(ds, rf"^train/{k:08d}: {counts[k]} hand pixels < {counts[k] + 1}$",
+          n=sum(c < counts[k] + 1 for c in counts))
+
+
+def test_too_few_hand_pixels_in_the_image(ds):
+    """The same check from the pixels: the hand relabelled as forearm (still foreground)."""
+    s = _segm(ds, 2)
+    s[..., 0][np.isin(s[..., 0], (21, 22, 23, 24))] = 20
+    _write_png(ds, 2, "segm", s)
+    _only(ds, r"^train/00000002: 0 hand pixels < 12$")
+
+
+def test_too_few_object_pixels(ds):
+    counts = [_visible(ds, i)[1] for i in range(N)]
+    k = int(np.argmin(counts))
+    _set_threshold(ds, "min_obj_pixels", counts[k] + 1)
+    _only(ds, rf"^train/{k:08d}: {counts[k]} object pixels \(object view\) < {counts[k] + 1}$",
+          n=sum(c < counts[k] + 1 for c in counts))
+
+
+def test_object_too_occluded(ds):
+    ratios = [v[2] / v[1] for v in (_visible(ds, i) for i in range(N))]
+    k = int(np.argmin(ratios))
+    _set_threshold(ds, "min_obj_visibility", min(1.0, ratios[k] + 0.01))
+    _only(ds, rf"^train/{k:08d}: object visibility {ratios[k]:.2f} < ", n=sum(r < ratios[k] + 0.01 for r in ratios))
+
+
+# -------------------------------------------------------------------- depth
+def test_depth_png_disagrees_with_exr(ds):
+    p = sample_paths(ds, "train", 0)["depth"]
+    d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    fg = (d[..., 0] > 0) & (d[..., 0] < 200)  # keep the foreground and the 255 maximum
+    assert fg.sum() > 3
+    d[..., 0][fg] = np.clip(d[..., 0][fg].astype(int) + 40, 1, 254).astype(np.uint8)
+    _write_png(ds, 0, "depth", d)
+    # cv2 channel 0 of the PNG is the O view (BGR on disk, as the writer stores it) or HO: either
+    # way only the PNG-vs-EXR check of one view can fire.
+    _only(ds, r"^train/00000000: depth (HO|H|O): 8-bit decode differs from the EXR by [\d.]+ mm$")
+
+
+def test_depth_disagrees_with_segmentation(ds):
+    s = _segm(ds, 1)
+    bg = np.argwhere(s[..., 1] == 0)  # hand view background
+    n = int(depth_segm_tolerance(SIZE) * SIZE * SIZE) + 20
+    assert len(bg) > n
+    s[bg[:n, 0], bg[:n, 1], 1] = 22  # hand label where the depth has no hand
+    _write_png(ds, 1, "segm", s)
+    _only(ds, r"^train/00000001: depth H foreground disagrees with the segmentation on [\d.]+% of pixels$")
+
+
+# -------------------------------------------------------------------- annotations
+def test_hand_pose_does_not_reproduce_verts(ds, hand_model):
+    def bend(meta):
+        meta["hand_pose"] = np.asarray(meta["hand_pose"]).copy()
+        meta["hand_pose"][6:9] += 0.3  # an index joint: the verts no longer follow
+
+    _edit_meta(ds, 2, bend)
+    assert verify_dataset(ds).ok  # without the hand model this check cannot run
+    _only(ds, r"^train/00000002: hand_pose/hand_trans reproduce verts_3d only to [\d.]+ mm$", hand=hand_model)
+
+
+def test_affine_transform_off_the_object_mask(ds):
+    def shift(meta):
+        A = np.asarray(meta["affine_transform"]).copy()
+        A[:3, 3] += [0.04, 0.0, 0.0]  # 4 cm sideways at 0.5-0.8 m: several pixels at 48 px
+        meta["affine_transform"] = A
+
+    _edit_meta(ds, 0, shift)
+    _only(ds, r"^train/00000000: only \d+% of the object model, moved by affine_transform, projects onto")
+
+
+def test_missing_meta_key(ds):
+    _edit_meta(ds, 1, lambda meta: meta.pop("obj_depth_max"))
+    _only(ds, r"^train/00000001: meta lacks \['obj_depth_max'\]$")
+
+
+# -------------------------------------------------------------------- files and indices
+def test_missing_file(ds):
+    sample_paths(ds, "train", 2)["depth_exr"].unlink()
+    _resign(ds, 2)  # the record no longer lists it: only the sample check can miss it
+    _only(ds, r"^train/00000002: missing depth_exr \(.*00000002\.exr\)$")
+
+
+def test_missing_file_is_also_missing_from_the_record(ds):
+    sample_paths(ds, "train", 2)["rgb_obj"].unlink()
+    probs = verify_dataset(ds).problems
+    assert any(p.startswith("train/00000002: missing rgb_obj") for p in probs), probs
+    assert any("train/rgb_obj/00000002.jpg of sample train/00000002 missing or changed" in p for p in probs), probs
+
+
+def test_indices_not_dense(ds):
+    """Sample 1 removed entirely (and from its record): the gap itself is the problem."""
+    for v in sample_paths(ds, "train", 1).values():
+        v.unlink()
+    p, rec = _record(ds)
+    del rec["meta_sha256"]["1"], rec["file_sha256"]["1"]
+    rec["n_samples"] = 2
+    p.write_text(json.dumps(rec))
+    _only(ds, r"^train: sample indices are not dense 0\.\.1$")
+
+
+def test_swapped_segmentations_and_depths_are_inconsistent(ds):
+    """Two samples' segmentations swapped, record re-signed: the depth/segmentation check sees it."""
+    a, b = sample_paths(ds, "train", 0)["segm"], sample_paths(ds, "train", 1)["segm"]
+    da, db = a.read_bytes(), b.read_bytes()
+    a.write_bytes(db)
+    b.write_bytes(da)
+    _resign(ds, 0)
+    _resign(ds, 1)
+    probs = verify_dataset(ds).problems
+    assert any(p.startswith("train/00000000: ") for p in probs) and any(p.startswith("train/00000001: ") for p in probs)
+    assert not any("shards/" in p for p in probs), probs
+
+
+def test_swapped_rgb_is_caught_by_the_record(ds):
+    """RGB images carry no annotation a check could compare: the shard record's checksums catch a swap."""
+    a, b = sample_paths(ds, "train", 0)["rgb"], sample_paths(ds, "train", 1)["rgb"]
+    da, db = a.read_bytes(), b.read_bytes()
+    a.write_bytes(db)
+    b.write_bytes(da)
+    probs = verify_dataset(ds).problems
+    assert sorted(probs) == sorted(f"shards/shard_0000.json: train/rgb/{i:08d}.jpg of sample train/{i:08d} missing "
+                                   f"or changed since the shard completed" for i in (0, 1)), probs
