@@ -2,13 +2,15 @@
 
 The plan depends only on the sample counts and the shard size, and a sample's content
 only on (seed, split, index), so any machine can render any shard and get the same
-files. The plan is written once; a config that disagrees with an existing plan is an
-error (shards already rendered would no longer line up).
+files. A config whose plan disagrees with the plan of a dataset that has samples is an
+error (shards already rendered would no longer line up), raised before the plan file is
+touched; otherwise a differing plan file is rewritten, with a warning that says so.
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +18,7 @@ from obman_gen.atomic import write_json
 from obman_gen.errors import UserError
 
 FORMAT = "obman-gen render plan v1"
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -54,11 +57,32 @@ def plan_hash(plan: dict) -> str:
 def load_or_create_plan(cfg, path: str | Path | None = None) -> dict:
     """The plan of the configuration, written to ``manifests/render_plan.json`` for people and
     cluster scripts. The dataset folder records the plan it was started with (its card); a
-    configuration whose plan differs is refused there (see :func:`check_dataset_plan`)."""
+    configuration whose plan differs from that of a dataset with samples is refused here, before
+    the plan file is rewritten (see :func:`check_dataset_plan`). A plan file that differs for any
+    other reason (a dataset not started yet, another ``paths.out_dir``) is rewritten with a warning."""
+    from obman_gen.dataset.card import CARD, DatasetError, has_samples, read_card
+
     path = Path(path or Path(cfg.paths.manifests_dir) / "render_plan.json")
     wanted = plan_from_config(cfg)
-    if not path.is_file() or json.loads(path.read_text()) != wanted:
-        write_json(path, wanted)
+    try:
+        old = json.loads(path.read_text()) if path.is_file() else None
+    except (OSError, ValueError):
+        old = {}
+    if old == wanted:
+        return wanted
+    out = Path(cfg.paths.out_dir)
+    if has_samples(out):
+        try:
+            card = read_card(out)
+        except DatasetError:
+            card = None  # the shard runner reports and repairs a missing card
+        if card is not None:
+            check_dataset_plan(card, wanted, out / CARD)
+    if old is not None:
+        log.warning("%s: rewritten with this configuration's plan (counts %s, shard size %s; it held counts %s, "
+                    "shard size %s)", path, wanted["counts"], wanted["shard_size"],
+                    (old or {}).get("counts"), (old or {}).get("shard_size"))
+    write_json(path, wanted)
     return wanted
 
 

@@ -1,0 +1,58 @@
+"""The render plan (``manifests/render_plan.json``) is never rewritten under a started dataset: a
+configuration with another plan is refused before the file is touched; a plan file that merely
+differs (a dataset not started yet) is rewritten, with a warning. No Blender needed."""
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import pytest
+
+from obman_gen.config import load_config
+from obman_gen.data.fabricate import fabricate_dataset
+from render.plan import PlanError, load_or_create_plan, plan_from_config
+from render.shard import _prepare_dataset_dir
+
+
+def _cfg(out: Path, n: int, shard_size: int):
+    return load_config(None, [
+        f"paths.out_dir={json.dumps(str(out))}", f"paths.manifests_dir={json.dumps(str(out.parent / 'manifests'))}",
+        f"render.n_train={n}", "render.n_val=0", "render.n_test=0", f"render.shard_size={shard_size}",
+        "render.width=64", "render.height=64", "render.min_hand_pixels=12", "render.min_obj_pixels=12",
+        "render.min_obj_visibility=0.05"])
+
+
+def test_other_plan_refused_before_the_plan_file_is_touched(tmp_path):
+    out = tmp_path / "ds"
+    a = _cfg(out, 4, 2)
+    assert load_or_create_plan(a) == plan_from_config(a)
+    plan_file = tmp_path / "manifests" / "render_plan.json"
+    _prepare_dataset_dir(a, out, plan_from_config(a))
+    fabricate_dataset(out, ids=range(2), size=64)  # shard 0 rendered under plan a
+    before = plan_file.read_bytes()
+    for b in (_cfg(out, 6, 2), _cfg(out, 4, 3)):  # more samples; another shard size
+        with pytest.raises(PlanError, match="another render plan"):
+            load_or_create_plan(b)
+        assert plan_file.read_bytes() == before
+        from render.shard import render_shard
+
+        with pytest.raises(PlanError):
+            render_shard(b, 0, progress=False, in_process=True)
+        assert plan_file.read_bytes() == before
+    assert load_or_create_plan(a) == json.loads(before)  # the dataset's own plan still loads
+
+
+def test_plan_of_a_dataset_not_started_is_rewritten_with_a_warning(tmp_path, caplog):
+    out = tmp_path / "ds"
+    a, b = _cfg(out, 4, 2), _cfg(out, 6, 2)
+    load_or_create_plan(a)
+    _prepare_dataset_dir(a, out, plan_from_config(a))  # a card, no sample yet
+    with caplog.at_level(logging.WARNING, logger="render.plan"):
+        assert load_or_create_plan(b) == plan_from_config(b)
+    assert "rewritten" in caplog.text and "'train': 4" in caplog.text and "'train': 6" in caplog.text
+    assert json.loads((tmp_path / "manifests" / "render_plan.json").read_text()) == plan_from_config(b)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="render.plan"):
+        load_or_create_plan(b)  # unchanged: nothing written, nothing said
+    assert not caplog.text
