@@ -1,0 +1,121 @@
+"""The render loop's visibility filter on real renders: ObMan's default thresholds scaled to a
+small image, the early hand check (HO only), resampling with the next attempt's seed, the
+rejected attempts recorded, and giving up after ``max_attempts``."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("bpy")
+
+from test_render_pipeline import _cfg, planned  # noqa: E402,F401  (planned: the shared fixture)
+
+from obman_gen.dataset.layout import sample_paths  # noqa: E402
+from obman_gen.dataset.writer import read_meta  # noqa: E402
+from obman_gen.hand.schema import ROOT_KEYPOINT  # noqa: E402
+from obman_gen.seeding import derive_seed  # noqa: E402
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+
+SIZE = 64
+SCALE = (SIZE / 256) ** 2  # ObMan's pixel thresholds are stated at 256x256: they scale with the area
+MIN_PIX = math.ceil(100 * SCALE)  # the defaults (render.min_hand_pixels = min_obj_pixels = 100)
+
+
+def _spied(cfg):
+    """A real SampleRenderer whose engine calls are logged (views per call), not replaced."""
+    from render.sample import SampleRenderer
+
+    r = SampleRenderer(cfg, "train")
+    calls: list[tuple[str, ...]] = []
+    real = r.engine.render
+
+    def render(scene, views):
+        calls.append(tuple(views))
+        return real(scene, views=views)
+
+    r.engine.render = render
+    return r, calls
+
+
+def _size_cfg(planned, out, extra=()):  # noqa: F811
+    return _cfg(planned, out, n=4, extra=(f"render.width={SIZE}", f"render.height={SIZE}",
+                                           f"render.min_hand_pixels={MIN_PIX}", f"render.min_obj_pixels={MIN_PIX}",
+                                           *extra))
+
+
+def test_default_thresholds_filter_and_resample(planned, tmp_path):  # noqa: F811
+    out = tmp_path / "ds"
+    cfg = _size_cfg(planned, out)
+    assert cfg.render.min_obj_visibility == 0.4  # the default, scale-free
+    r, calls = _spied(cfg)
+    try:
+        n_resampled = 0
+        for i in range(4):
+            calls.clear()
+            info = r.render_index(i)
+            meta = read_meta(sample_paths(out, "train", i)["meta"])
+            rej = meta["rejected_attempts"]
+            # Attempts are tried in order; the kept one is the next after the last rejection.
+            assert [x["attempt"] for x in rej] == list(range(info["attempt"])) == list(range(meta["attempt"]))
+            assert meta["seed"] == derive_seed(cfg.seed, "render/train", i, meta["attempt"])
+            n_resampled += bool(rej)
+            # Early hand check: an attempt rejected for its hand rendered HO alone; one rejected by
+            # the object checks rendered HO and O; the kept one HO, O, H. (A body covering the camera
+            # is rejected before any render.)
+            want = []
+            for x in rej:
+                want += {"hand_pixels": [("HO",)], "obj_pixels": [("HO",), ("O",)],
+                         "obj_occluded": [("HO",), ("O",)]}.get(x["reason"], [])
+            assert calls == want + [("HO",), ("O",), ("H",)], (rej, calls)
+            # The kept sample passes the thresholds, counted from its own segmentation file.
+            segm = cv2.imread(str(sample_paths(out, "train", i)["segm"]))
+            n_hand = int(np.isin(segm[..., 0], (21, 22, 23, 24)).sum())
+            n_obj, n_obj_ho = int((segm[..., 2] == 100).sum()), int((segm[..., 0] == 100).sum())
+            assert n_hand == meta["hand_pixels"] >= MIN_PIX
+            assert n_obj == meta["obj_pixels"] >= MIN_PIX
+            assert meta["obj_visibility_ratio"] == pytest.approx(n_obj_ho / n_obj) and n_obj_ho / n_obj >= 0.4
+            # With the body holding it, the hand root (middle MCP) is on the optical axis at 0.5-0.8 m.
+            root = np.asarray(meta["coords_3d"][ROOT_KEYPOINT], np.float64)
+            assert np.abs(root[:2]).max() < 1e-5 and 0.5 <= -root[2] <= 0.8, root
+            assert -root[2] == pytest.approx(meta["z"], abs=1e-5)
+            np.testing.assert_allclose(meta["coords_2d"][ROOT_KEYPOINT], [SIZE / 2, SIZE / 2], atol=1e-3)
+            assert meta.get("body_pose") is not None  # the body was rendered
+        assert n_resampled >= 1, "no sample was resampled: the loop's rejection path went untested"
+    finally:
+        r.close()
+
+
+def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path):  # noqa: F811
+    from render.sample import RejectedAll
+
+    out = tmp_path / "ds"
+    cfg = _size_cfg(planned, out, extra=(f"render.min_hand_pixels={SIZE * SIZE + 1}", "render.max_attempts=3",
+                                         "render.body=false"))  # no body: every attempt reaches the renderer
+    r, calls = _spied(cfg)
+    try:
+        with pytest.raises(RejectedAll, match="all 3 attempts rejected"):
+            r.render_index(0)
+    finally:
+        r.close()
+    assert calls == [("HO",)] * 3, calls  # one HO render per attempt, never O or H: the early check
+    assert not sample_paths(out, "train", 0)["meta"].exists()
+
+
+def test_shard_reports_a_sample_that_gives_up(planned, tmp_path):  # noqa: F811
+    """Through the shard runner: the sample is reported as failed, the shard left incomplete."""
+    import json
+
+    from render.shard import render_shard
+
+    out = tmp_path / "ds"
+    cfg = _cfg(planned, out, n=1, extra=(f"render.min_obj_pixels={48 * 48 + 1}", "render.max_attempts=2",
+                                         "render.body=false"))
+    s = render_shard(cfg, 0, progress=False, in_process=True)
+    assert s.rendered == 0 and s.failed == [0]
+    failed = json.loads((out / "shards" / "shard_0000.failed.json").read_text())
+    assert "all 2 attempts rejected (obj_pixels, obj_pixels" in json.dumps(failed)
+    assert not (out / "shards" / "shard_0000.json").exists()
