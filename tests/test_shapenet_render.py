@@ -1,0 +1,66 @@
+"""A ShapeNet-layout object planned and rendered for real: the dataset keeps ShapeNet's own
+normalised coordinates (model_normalized, the model id as sample id) and the manifest's real-world
+scale goes into affine_transform and obj_scale (the ShapeNet branch of render/sample.py)."""
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+import trimesh
+
+pytest.importorskip("bpy")
+
+from test_shapenet import BOTTLE, _cylinder_uv, _normalise, _write_shapenet_obj  # noqa: E402
+
+from grasp_planner.planner import PlannerParams  # noqa: E402
+from grasp_planner.run import plan_manifest  # noqa: E402
+from obman_gen.config import load_config  # noqa: E402
+from obman_gen.dataset.layout import sample_paths  # noqa: E402
+from obman_gen.dataset.verify import verify_dataset  # noqa: E402
+from obman_gen.dataset.writer import read_meta  # noqa: E402
+from obman_gen.objects.manifest import build_object_manifest  # noqa: E402
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+
+
+def test_shapenet_object_is_rendered_at_its_manifest_scale(tmp_path, hand_model):
+    sn = tmp_path / "ShapeNetCore.v2"
+    cyl = trimesh.creation.cylinder(radius=0.25, height=1.0, sections=24)
+    cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))  # ShapeNet: +y up
+    cyl = _normalise(cyl)
+    _write_shapenet_obj(sn / BOTTLE / "9c1bottle", cyl, _cylinder_uv(cyl))
+    man = tmp_path / "manifests"
+    build_object_manifest(out_dir=man, mesh_dir=tmp_path / "meshes", base_seed=0, per_category=0,
+                          categories=("bottle",), shapenet_root=sn, split_fractions=(1.0, 0.0, 0.0), verbose=False)
+    rec = json.loads((man / "objects.jsonl").read_text().splitlines()[1])
+    assert rec["source"] == "shapenet" and rec["id"] == f"shapenet/{BOTTLE}/9c1bottle"
+    p = PlannerParams(simulate=False)
+    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
+    assert plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=[rec["id"]], params=p).planned == 1
+
+    from render.shard import render_shard
+
+    out = tmp_path / "ds"
+    cfg = load_config(None, [
+        f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}",
+        "render.n_train=2", "render.n_val=0", "render.n_test=0", "render.shard_size=2",
+        "render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
+        "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.body=false"])
+    s = render_shard(cfg, 0, progress=False, in_process=True)
+    assert s.rendered == 2 and not s.failed
+    rep = verify_dataset(out, hand=hand_model)  # includes: the model, moved by affine_transform, on its pixels
+    assert rep.ok, rep.problems
+    for i in range(2):
+        meta = read_meta(sample_paths(out, "train", i)["meta"])
+        assert meta["class_id"] == BOTTLE and meta["sample_id"] == "9c1bottle"
+        assert meta["obj_path"].startswith(f"objects/{BOTTLE}/9c1bottle/models/model_normalized")
+        assert meta["obj_scale"] == pytest.approx(rec["scale"], rel=1e-6)
+        A = np.asarray(meta["affine_transform"], np.float64)
+        assert abs(np.linalg.det(A[:3, :3])) ** (1 / 3) == pytest.approx(rec["scale"], rel=1e-5)
+        model = pickle.loads((out / meta["obj_path"]).with_suffix(".pkl").read_bytes())
+        v = np.asarray(model["vertices"], np.float64)
+        # ShapeNet's normalised coordinates: unit bounding-box diagonal, centred (not metres).
+        assert np.linalg.norm(v.max(0) - v.min(0)) == pytest.approx(1.0, abs=0.02)
+        assert np.abs((v.max(0) + v.min(0)) / 2).max() < 0.02
