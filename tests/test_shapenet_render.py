@@ -30,6 +30,7 @@ def test_shapenet_object_is_rendered_at_its_manifest_scale(tmp_path, hand_model)
     cyl = trimesh.creation.cylinder(radius=0.25, height=1.0, sections=24)
     cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))  # ShapeNet: +y up
     cyl = _normalise(cyl)
+    cyl.apply_scale(0.9)  # a normalised frame whose diagonal is not exactly 1 (as after a repair drops a part)
     _write_shapenet_obj(sn / BOTTLE / "9c1bottle", cyl, _cylinder_uv(cyl))
     man = tmp_path / "manifests"
     build_object_manifest(out_dir=man, mesh_dir=tmp_path / "meshes", base_seed=0, per_category=0,
@@ -61,6 +62,6 @@ def test_shapenet_object_is_rendered_at_its_manifest_scale(tmp_path, hand_model)
         assert abs(np.linalg.det(A[:3, :3])) ** (1 / 3) == pytest.approx(rec["scale"], rel=1e-5)
         model = pickle.loads((out / meta["obj_path"]).with_suffix(".pkl").read_bytes())
         v = np.asarray(model["vertices"], np.float64)
-        # ShapeNet's normalised coordinates: unit bounding-box diagonal, centred (not metres).
-        assert np.linalg.norm(v.max(0) - v.min(0)) == pytest.approx(1.0, abs=0.02)
-        assert np.abs((v.max(0) + v.min(0)) / 2).max() < 0.02
+        # The model's own normalised coordinates (not metres, not renormalised to a unit diagonal).
+        np.testing.assert_allclose(v.min(0), cyl.bounds[0], atol=2e-3)
+        np.testing.assert_allclose(v.max(0), cyl.bounds[1], atol=2e-3)
