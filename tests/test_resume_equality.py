@@ -1,7 +1,7 @@
 """Resume equals an uninterrupted run: a shard killed mid-render (SIGKILL of the real CLI and its
 worker) and run again writes the same files as a run that was never interrupted, and so does a
 run with another shard size, rendering its shards in reverse order, in this process instead of a
-worker. Annotations, segmentation, depth (PNG and EXR) and object models are compared bit for bit;
+worker, and one spread over two concurrent workers. Annotations, segmentation, depth (PNG and EXR) and object models are compared bit for bit;
 JPEGs within ``RGB_TOL`` grey levels (they are identical when Cycles is, which it is here on CPU)."""
 from __future__ import annotations
 
@@ -97,7 +97,16 @@ def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, tmp_path)
         rep = verify_dataset(d)
         assert rep.ok, rep.problems
     worst = _assert_same_samples(out, ref, N)
+    # A third: shards of one sample over two concurrent workers (obman-gen launch, local pool).
+    from obman_gen.launch import launch
+
+    pool = tmp_path / "pool"
+    s = launch(_cfg(planned, pool, n=N, extra=("render.shard_size=1",)), "render", "local", jobs=2, progress=False)
+    assert s.tasks == N and not s.failed_tasks and len({p for v in s.worker_pids.values() for p in v}) == 2
+    worst = max(worst, _assert_same_samples(pool, ref, N))
     print(f"largest JPEG difference: {worst} grey levels")
+    # Resampled samples (attempt > 0) are among those compared.
+    assert any(read_meta(sample_paths(ref, "train", i)["meta"])["attempt"] > 0 for i in range(N))
     # Different indices are different samples (the comparison above is not vacuous).
     assert not np.array_equal(read_meta(sample_paths(ref, "train", 0)["meta"])["coords_3d"],
                               read_meta(sample_paths(ref, "train", 1)["meta"])["coords_3d"])
