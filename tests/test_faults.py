@@ -15,28 +15,17 @@ from pathlib import Path
 
 import pytest
 
-from grasp_planner.planner import PlannerParams
-from grasp_planner.run import plan_manifest
 from obman_gen.config import load_config
 from obman_gen.dataset.verify import verify_dataset
-from obman_gen.objects.manifest import build_object_manifest
 from render.plan import plan_from_config
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
-    """A manifest with two train objects and their planned grasps."""
-    root = tmp_path_factory.mktemp("faults")
-    man = root / "manifests"
-    build_object_manifest(out_dir=man, mesh_dir=root / "meshes", base_seed=0, per_category=3,
-                          categories=("can", "bottle"), split_fractions=(1.0, 0.0, 0.0), verbose=False)
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
-    lib_ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
-    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=lib_ids, params=p)
-    return root
+def planned(planned_objects):
+    """The session's manifest with two train objects and their planned grasps (conftest)."""
+    return planned_objects
 
 
 def _sets(root: Path, out: Path, n: int, extra: tuple[str, ...] = ()) -> list[str]:
