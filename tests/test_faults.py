@@ -121,7 +121,7 @@ def test_disk_full_at_the_start_then_a_rerun_completes_the_dataset_files(planned
     assert rep.ok, rep.problems
 
 
-def test_disk_full_mid_render_is_reported_in_the_summary(planned, small_disk, capsys):
+def test_disk_full_mid_render_is_reported_in_the_summary(planned, small_disk, caplog):
     from render.shard import _prepare_dataset_dir, render_shard
 
     out = small_disk.path / "ds"
@@ -129,7 +129,7 @@ def test_disk_full_mid_render_is_reported_in_the_summary(planned, small_disk, ca
     _prepare_dataset_dir(cfg, out, plan_from_config(cfg))
     small_disk.set_free(0)
     s = render_shard(cfg, 0, progress=False, in_process=True)  # raised: the failure record could not be written
-    text = capsys.readouterr().out + str(s)
+    text = caplog.text + str(s)
     assert s.failed == [0, 1]
     assert "2 samples failed" in text and "No space left" in text
     assert "failure record" in text and "could not be written" in text
