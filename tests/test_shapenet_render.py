@@ -38,8 +38,9 @@ def test_shapenet_object_is_rendered_at_its_manifest_scale(tmp_path, hand_model)
     rec = json.loads((man / "objects.jsonl").read_text().splitlines()[1])
     assert rec["source"] == "shapenet" and rec["id"] == f"shapenet/{BOTTLE}/9c1bottle"
     p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
-    assert plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=[rec["id"]], params=p).planned == 1
+    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 12, 90, 8
+    summary = plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=[rec["id"]], params=p)
+    assert summary.planned == 1 and summary.kept >= 1, summary
 
     from render.shard import render_shard
 

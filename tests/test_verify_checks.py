@@ -157,7 +157,8 @@ def test_object_too_occluded(ds):
     ratios = [v[2] / v[1] for v in (_visible(ds, i) for i in range(N))]
     k = int(np.argmin(ratios))
     _set_threshold(ds, "min_obj_visibility", min(1.0, ratios[k] + 0.01))
-    _only(ds, rf"^train/{k:08d}: object visibility {ratios[k]:.2f} < ", n=sum(r < ratios[k] + 0.01 for r in ratios))
+    probs = _only(ds, r"^train/\d{8}: object visibility [\d.]+ < ", n=sum(r < ratios[k] + 0.01 for r in ratios))
+    assert any(p.startswith(f"train/{k:08d}: object visibility {ratios[k]:.2f} < ") for p in probs)
 
 
 # -------------------------------------------------------------------- depth
