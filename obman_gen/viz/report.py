@@ -37,7 +37,7 @@ DISTRIBUTIONS = (
     ("hand_pixels", "hand pixels (HO)", "px"),
     ("obj_pixels", "object pixels (O)", "px"),
     ("obj_visibility_ratio", "object visibility in HO", "share"),
-    ("camera_distance", "hand-root distance to the camera", "m"),
+    ("camera_distance", "wrist distance to the camera", "m"),
     ("rejected_count", "rejected attempts per sample", ""),
 )
 MAX_METAS = 5000  # per split; larger splits are subsampled evenly (the page says so)
