@@ -269,22 +269,10 @@ def _shapenet_job(model: ShapeNetModel, base_seed: int, mesh_dir: Path, face_bud
     def build() -> dict:
         prep = prepare_shapenet_object(model, base_seed, face_budget, voxel_divisions)
         mesh, rep = prep.mesh, prep.report
-        vt, ft = mesh.metadata.get("vt"), mesh.metadata.get("ft")
-        texture = None
-        mtl_name = material = None
-        if prep.texture is not None and vt is not None:
-            png = mesh_path.with_suffix(".png")
-            with atomic_path(png) as tmp:
-                prep.texture.convert("RGB").save(tmp, format="PNG")
-            mtl_name, material = mesh_path.with_suffix(".mtl").name, "material_0"
-            write_text(mesh_path.with_suffix(".mtl"), f"newmtl {material}\nKa 0 0 0\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png.name}\n")
-            texture = png.relative_to(mesh_dir).as_posix()
-        else:
-            vt = ft = None  # UVs without an image are of no use to the renderer
-        sha, v, f = _write_mesh(mesh_path, mesh.vertices, mesh.faces, vt, ft, mtl_name, material)
+        sha, v, f, has_uv, texture = _write_textured(mesh_path, mesh, prep.texture, mesh_dir)
         rec = _base_record(job, mesh_dir, model.synset)
         rec.update(scale=float(prep.scale), **mesh_properties(v, f))
-        rec.update(repair=rep.repair, repair_notes=list(rep.steps), has_uv=vt is not None, texture=texture,
+        rec.update(repair=rep.repair, repair_notes=list(rep.steps), has_uv=has_uv, texture=texture,
                    material_hint=None, parts=None, part_names=None, seed=int(base_seed), rng_stream=["object_scale", model.id], mesh_sha256=sha,
                    repair_warnings=list(rep.warnings))
         return rec
