@@ -69,9 +69,34 @@ class ObjectField:
         dims = np.ceil((mesh.bounds[1] + grid_margin - lo) / grid_step).astype(int) + 1
         axes = [lo[i] + grid_step * np.arange(dims[i]) for i in range(3)]
         nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        fld.grid = fld._exact(nodes).reshape(tuple(dims))
+        fld.grid = fld._grid_values(nodes, band=4.0 * grid_step, rng=rng).reshape(tuple(dims))
         fld.grid_origin = lo
         return fld
+
+    def _grid_values(self, nodes: np.ndarray, band: float, rng: np.random.Generator,
+                     n_coarse: int = 2000) -> np.ndarray:
+        """(N,) signed distances (m) at grid nodes (N,3): exact within ``band`` of the surface,
+        farther an upper bound (the distance to a coarse subset of the samples) with the
+        ray-parity sign.
+
+        Why: a nearest-sample query far from a surface point cloud (the middle of a ball, where
+        every sample is nearly equidistant) visits most of the KD-tree; bounding the fine query
+        makes the grid ~5x cheaper. Far values are only ever read as "far" (the near test and
+        every contact/collision threshold sit well inside ``band``) and for their sign.
+        """
+        dist, idx = self.tree.query(nodes, workers=1, distance_upper_bound=band)
+        near = np.isfinite(dist)
+        out = np.empty(len(nodes))
+        p = nodes[near]
+        offset = np.einsum("ij,ij->i", p - self.samples[idx[near]], self.normals[idx[near]])
+        out[near] = self._signed(p, dist[near], offset)
+        far = ~near
+        if far.any():
+            sub = self.samples[rng.choice(len(self.samples), size=min(n_coarse, len(self.samples)), replace=False)]
+            d_far, _ = cKDTree(sub).query(nodes[far], workers=1)
+            d_far = np.maximum(d_far, band)
+            out[far] = np.where(self.contains(nodes[far]), -d_far, d_far)
+        return out
 
     def _signed(self, p: np.ndarray, dist: np.ndarray, offset: np.ndarray) -> np.ndarray:
         """(N,) signed distance from the nearest-sample distance and plane offset (m).

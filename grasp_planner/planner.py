@@ -247,9 +247,19 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
     # Contacts on the skinned hand (what the dataset stores), not on the rigid-part hulls.
     skinned = model.forward(pose=np.concatenate([rotvec, final_pose], axis=1), trans=trans).verts
     c_sd, c_q, c_n, c_exact = _skinned_contact_inputs(skinned, fld, mesh, params.contact_tol)
+    scored: dict[bytes, GraspCandidate] = {}
     for b in range(len(rotvec)):
         c = GraspCandidate(rotvec=rotvec[b], trans=trans[b], finger_pose=final_pose[b], execution=exec_l[b],
                            energy=float(energy_all[b]))
+        # Executions often end in the same hand (an approach that could not move, an opened
+        # posture that closed back): score that hand once.
+        key = np.concatenate([rotvec[b], trans[b], final_pose[b]]).tobytes()
+        twin = scored.get(key)
+        if twin is not None:
+            for a in ("epsilon", "volume", "parts_in_contact", "contact_distances", "squeezed", "score"):
+                setattr(c, a, getattr(twin, a))
+            cands.append(c)
+            continue
         parts, pts, nrm, dist = _contacts(c_sd[b], c_q[b], c_n[b], c_exact[b], model.part_labels,
                                           params.contact_tol)
         c.parts_in_contact, c.contact_distances = parts, dist
@@ -258,6 +268,7 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
         if c.epsilon > 0:
             c.squeezed = _squeezed(hand, R[b], P[b])
             c.score = float(grasp_score(c.epsilon, c.volume, c.palm_contact, len(parts)))
+        scored[key] = c
         cands.append(c)
 
     kept, rejected = select_grasps(cands, model, mesh, params)

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
 __all__ = ["friction_cone_wrenches", "epsilon_volume", "grasp_score"]
@@ -164,6 +165,21 @@ def _hull(w: np.ndarray) -> ConvexHull | None:
     return None
 
 
+def origin_outside_hull(w: np.ndarray) -> bool:
+    """True when the origin is certainly outside the convex hull of wrenches ``w`` (M, 6).
+
+    A feasibility LP (HiGHS): is there a convex combination of the rows that is 0? Infeasible
+    means the origin lies outside by more than the solver's tolerance (~1e-7, far above
+    ``ORIGIN_TOL``), so the grasp is not force closure and qhull is not needed. Why: in 6-D a
+    hull of a hundred-odd wrenches costs ~0.2 s, the LP ~5 ms, and most executions of a
+    search fail closure. Any other solver outcome returns False (qhull decides).
+    """
+    m = len(w)
+    res = linprog(np.zeros(m), A_eq=np.vstack([w.T, np.ones((1, m))]), b_eq=np.r_[np.zeros(6), 1.0],
+                  bounds=(0, None), method="highs")
+    return res.status == 2
+
+
 def epsilon_volume(
     points: ArrayLike,
     normals: ArrayLike,
@@ -193,6 +209,8 @@ def epsilon_volume(
     # about its axis) is reliably "no closure" and never joggled into a sliver.
     s = np.linalg.svd(w - w.mean(axis=0), compute_uv=False)
     if s[0] == 0.0 or np.count_nonzero(s > RANK_RTOL * s[0]) < 6:
+        return _NO_CLOSURE
+    if w.shape[0] > 40 and origin_outside_hull(w):  # below ~40 wrenches qhull is as cheap as the LP
         return _NO_CLOSURE
     hull = _hull(w)
     if hull is None:

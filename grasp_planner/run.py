@@ -11,7 +11,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from tqdm import tqdm
 
 from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, hand_record, read_grasp_file, write_grasp_file
@@ -46,6 +45,15 @@ class GraspRunSummary:
                 f"{self.objects_without_grasp} with none; "
                 f"{100 * self.share_eps_positive:.0f}% of kept grasps with epsilon > 0; "
                 f"{per:.1f} s/object ({self.seconds:.0f} s wall)")
+
+
+def failure_record(object_id: str, exc: BaseException, with_traceback: bool = True) -> dict[str, Any]:
+    """One ``failed.jsonl`` row: the object, the exception (``error``), the reason a user reads
+    (``reason``: the message alone, e.g. "too large: ...") and a short traceback."""
+    row = {"object_id": object_id, "error": f"{type(exc).__name__}: {exc}", "reason": str(exc) or type(exc).__name__}
+    if with_traceback:
+        row["traceback"] = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=3))
+    return row
 
 
 def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, Any]:
@@ -178,8 +186,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
             try:
                 results.append(_plan_one(oid, base_seed, str(grasp_path(grasps_dir, oid)), params))
             except Exception as exc:  # a broken object is recorded, the run goes on
-                failures.append({"object_id": oid, "error": f"{type(exc).__name__}: {exc}", "reason": str(exc),
-                                 "traceback": traceback.format_exc(limit=3)})
+                failures.append(failure_record(oid, exc))
             bar.update(1)
     else:
         with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=init) as pool:
@@ -188,7 +195,7 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
                 try:
                     results.append(fut.result())
                 except Exception as exc:
-                    failures.append({"object_id": futs[fut], "error": f"{type(exc).__name__}: {exc}", "reason": str(exc)})
+                    failures.append(failure_record(futs[fut], exc, with_traceback=False))
                 bar.update(1)
     bar.close()
     for f in failures[:10]:

@@ -14,6 +14,7 @@ from obman_gen.dataset.layout import object_dir
 from obman_gen.dataset.meta import build_meta
 from obman_gen.dataset.writer import encode_sample_files, write_object_model, write_sample
 from obman_gen.hand import load_hand_model
+from obman_gen.objects.categories import dataset_class_id
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.scene import Camera
 from obman_gen.seeding import derive_rng, derive_seed
@@ -98,14 +99,15 @@ class SampleRenderer:
         # ShapeNet convention for the dataset's model_normalized: unit bounding-box diagonal
         # (ShapeNet models keep their own normalised coordinates, scale = the manifest's factor).
         obj_scale = float(rec["scale"]) if rec.get("source") == "shapenet" else float(np.linalg.norm(mesh.extents))
-        obj_path = write_object_model(self.out, rec["synset"], sample_id, mesh.vertices, mesh.faces, obj_scale,
+        class_id = dataset_class_id(rec)
+        obj_path = write_object_model(self.out, class_id, sample_id, mesh.vertices, mesh.faces, obj_scale,
                                       mesh.metadata.get("vt"), mesh.metadata.get("ft"), seed=self.cfg.seed)
         files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
         g = a["grasp"]
         meta = build_meta(
             model=self.model, camera=self.camera, verts=s.hand_verts, keypoints=s.hand_keypoints,
             hand_pose=a["hand_pose_cam"], hand_trans=a["hand_trans_cam"], obj_to_cam=s.obj_transform,
-            obj_scale=obj_scale, class_id=rec["synset"], sample_id=sample_id,
+            obj_scale=obj_scale, class_id=class_id, sample_id=sample_id,
             obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
             extras={
                 "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],

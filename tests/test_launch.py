@@ -72,7 +72,8 @@ def test_poisoned_object_fails_only_its_task(tmp_path, engine, hand_model):
     assert [f["object_id"] for f in fails] == [poisoned]
     from obman_gen.objects.library import ObjectLibrary
 
-    assert str(ObjectLibrary(man / "objects.jsonl").mesh_path(poisoned)) in fails[0]["error"], fails  # names the file
+    mesh_file = str(ObjectLibrary(man / "objects.jsonl").mesh_path(poisoned))
+    assert mesh_file in fails[0]["error"] and mesh_file in fails[0]["reason"], fails  # names the file, as the local runner does
     good = [i for i in ids if i != poisoned]
     from grasp_planner.grasp_file import grasp_path, read_grasp_file
 

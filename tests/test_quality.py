@@ -353,3 +353,29 @@ def test_grasp_score_vectorised_and_validated():
     np.testing.assert_allclose(got, [3.0, 0.1 * np.sqrt(2), 0.6])
     with pytest.raises(ValueError):
         grasp_score(0.1, 0.1, True, -1)
+
+
+def test_lp_outside_test_agrees_with_qhull() -> None:
+    """The LP shortcut only ever says "outside" where qhull's epsilon is negative, and says it
+    for contacts that cannot close (normals all in one half-space), so skipping qhull there
+    changes no result."""
+    from grasp_planner.quality import _hull, origin_outside_hull
+
+    rng = np.random.default_rng(7)
+    outside_seen = inside_seen = 0
+    for trial in range(40):
+        n_c = int(rng.integers(6, 17))
+        normals = rng.normal(size=(n_c, 3))
+        if trial % 2:  # one-sided: every outward normal has a positive z, no closure possible
+            normals[:, 2] = np.abs(normals[:, 2]) + 0.5
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        points = 0.05 * normals
+        w = friction_cone_wrenches(points, normals, np.zeros(3), 0.05, 0.3, 8)
+        hull = _hull(w)
+        eps = -np.max(hull.equations[:, -1]) if hull is not None else -1.0
+        if origin_outside_hull(w):
+            outside_seen += 1
+            assert eps < 0, (trial, eps)
+        elif eps > 1e-6:
+            inside_seen += 1
+    assert outside_seen >= 15 and inside_seen >= 10, (outside_seen, inside_seen)

@@ -178,9 +178,11 @@ def _record_failures(cfg: Config, stage: str, failed_tasks: list[tuple[Task, str
     render: one line per task in ``<out>/shards/failed_tasks.jsonl`` (sample errors are in the shard's own file)."""
     stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
     if stage == "grasps":
-        rows = [{"object_id": f["item"], "error": f["error"], "traceback": f.get("traceback"), "task": f["task"],
-                 "time": stamp} for f in unit_failures]
-        rows += [{"object_id": oid, "error": why, "task": t.key, "time": stamp} for t, why in failed_tasks for oid in t.items]
+        rows = [{"object_id": f["item"], "error": f["error"], "reason": f.get("reason", f["error"]),
+                 "traceback": f.get("traceback"), "task": f["task"], "time": stamp} for f in unit_failures]
+        # A task that died whole (worker lost, timeout) fails each of its objects for that reason.
+        rows += [{"object_id": oid, "error": why, "reason": why, "task": t.key, "time": stamp}
+                 for t, why in failed_tasks for oid in t.items]
         _append_jsonl(Path(cfg.paths.manifests_dir) / "grasps" / "failed.jsonl", rows)
     else:
         rows = [{"task": t.key, "shard": t.items[0], "error": why, "time": stamp} for t, why in failed_tasks]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -106,8 +105,8 @@ def _run_grasps(cfg: Config, task: Task, report: Report) -> TaskResult:
                 res.done += 1
             except Exception as exc:  # a broken object fails alone; the batch goes on
                 res.ok = False
-                res.failures.append({"item": oid, "error": f"{type(exc).__name__}: {exc}",
-                                     "traceback": traceback.format_exc(limit=3)})
+                row = grun.failure_record(oid, exc)
+                res.failures.append({"item": row.pop("object_id"), **row})
         report("unit", task.key, 1)
     return res
 

@@ -33,3 +33,17 @@ DEFAULT_CATEGORIES: tuple[str, ...] = (
     "bottle", "bowl", "can", "jar", "knife", "cellphone", "camera", "remote_control",
 )
 SYNSET_TO_CATEGORY = {c.synset: c.name for c in CATEGORIES.values()}
+
+
+def dataset_class_id(record: dict) -> str:
+    """The ``class_id`` a dataset files an object under (``objects/<class_id>/...`` and the meta key).
+
+    ObMan's loaders expect a ShapeNet synset: the record's own, else the synset of the ObMan
+    category of that name (a user's folder called ``bottle``); a free-form category of a mesh
+    folder ("plush", "cans") has none and is filed under its own name.
+    """
+    if record.get("synset"):
+        return str(record["synset"])
+    cat = str(record.get("category") or "object")
+    known = CATEGORIES.get(cat)
+    return known.synset if known else cat
