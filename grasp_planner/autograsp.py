@@ -56,7 +56,7 @@ def part_distances(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarr
     dmin = np.full((R.shape[0], N_PARTS), np.inf)
     for j in range(N_PARTS):
         dmin[:, j] = sd[:, hand.part_of_vertex == j].min(axis=1)
-    inside = hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005)
+    inside = hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005, tree=fld.collision_tree)
     return dmin, inside
 
 
@@ -82,44 +82,48 @@ def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rot
     active = room > 1e-6
     chains = finger_chains(hand)
 
-    def evaluate(f):
-        R, P = hand.forward_kinematics(rotvec, trans, local_rotations(hand.model, pose, f))
+    def evaluate(f, rows):
+        R, P = hand.forward_kinematics(rotvec[rows], trans[rows], local_rotations(hand.model, pose[rows], f))
         return part_distances(hand, fld, R, P)
 
-    dmin, inside = evaluate(flex)
     for _ in range(params.max_iters):
-        if not active.any():
+        # Only hands with a joint still closing are posed: late iterations move a few stragglers.
+        rows = np.flatnonzero(active.any(axis=1))
+        if len(rows) == 0:
             break
-        trial = np.where(active, np.minimum(flex + step, room), flex)
-        td, tin = evaluate(trial)
-        bad = (td < -params.pen_tol) | (tin > 0)  # (B,16) part would interpenetrate
+        fl, st_all, ac_all = flex[rows], step[rows], active[rows]
+        trial = np.where(ac_all, np.minimum(fl + st_all, room[rows]), fl)
+        td, tin = evaluate(trial, rows)
+        bad = (td < -params.pen_tol) | (tin > 0)  # (b,16) part would interpenetrate
         for chain in chains:
             jc = np.asarray(chain) - 1  # DOF columns
             # A bad part blames the moving joints at or proximal to it in this finger.
             bad_c = bad[:, chain]
             blame = np.cumsum(bad_c[:, ::-1], axis=1)[:, ::-1] > 0  # joint i blamed if any part >= i is bad
-            moved = trial[:, jc] > flex[:, jc]
+            moved = trial[:, jc] > fl[:, jc]
             undo = blame & moved
             keep = moved & ~undo
             # Apply non-blamed moves; halve the step of blamed joints (or stop them).
-            cols = flex[:, jc]
+            cols = fl[:, jc]
             cols[keep] = trial[:, jc][keep]
-            flex[:, jc] = cols
-            st = step[:, jc]
+            fl[:, jc] = cols
+            st = st_all[:, jc]
             st[undo] *= 0.5
-            step[:, jc] = st
-            act = active[:, jc]
+            st_all[:, jc] = st
+            act = ac_all[:, jc]
             act[undo & (st < params.min_step)] = False
-            act[flex[:, jc] >= room[:, jc] - 1e-9] = False
-            active[:, jc] = act
-        dmin, inside = evaluate(flex)
-        touching = dmin < params.touch_tol
+            act[fl[:, jc] >= room[rows][:, jc] - 1e-9] = False
+            ac_all[:, jc] = act
+        dm, _ = evaluate(fl, rows)
+        touching = dm < params.touch_tol
         for chain in chains:
             jc = np.asarray(chain) - 1
             # A touching part stops its own joint and every joint proximal to it.
             t = touching[:, chain]
             stop = np.cumsum(t[:, ::-1], axis=1)[:, ::-1] > 0
-            act = active[:, jc]
+            act = ac_all[:, jc]
             act[stop] = False
-            active[:, jc] = act
+            ac_all[:, jc] = act
+        flex[rows], step[rows], active[rows] = fl, st_all, ac_all
+    dmin, _ = evaluate(flex, np.arange(B))
     return pose, flex, dmin

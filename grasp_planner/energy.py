@@ -60,5 +60,5 @@ def collides(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray, 
     surface point lies inside a part's hull (deeper than ``tol``)."""
     v = hand.pose_vertices(R, P, vertex_ids)
     deep = (field.signed_distance(v) < -tol).any(axis=1)
-    inside = hand.points_inside_parts(R, P, field.collision_points, margin=tol).sum(axis=1) > 0
+    inside = hand.points_inside_parts(R, P, field.collision_points, margin=tol, tree=field.collision_tree).sum(axis=1) > 0
     return deep | inside

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
 from obman_gen.seeding import derive_rng
@@ -40,6 +41,7 @@ class ObjectField:
     grid: np.ndarray  # (X,Y,Z) signed distances at grid nodes
     grid_origin: np.ndarray  # (3,)
     grid_step: float
+    collision_tree: cKDTree | None = None  # KD-tree of collision_points (ball queries in part-hull tests)
 
     @classmethod
     def build(cls, mesh: trimesh.Trimesh, seed: int = 0, spacing: float = 0.0012, max_samples: int = 120_000,
@@ -64,6 +66,7 @@ class ObjectField:
             spacing=float(np.sqrt(mesh.area / len(pts))), center_mass=cm,
             max_radius=float(np.linalg.norm(mesh.vertices - cm, axis=1).max()),
             collision_points=pts[sel], grid=np.zeros((1, 1, 1)), grid_origin=np.zeros(3), grid_step=grid_step,
+            collision_tree=cKDTree(pts[sel]),
         )
         lo = mesh.bounds[0] - grid_margin
         dims = np.ceil((mesh.bounds[1] + grid_margin - lo) / grid_step).astype(int) + 1
@@ -134,16 +137,8 @@ class ObjectField:
         dims = np.array(self.grid.shape)
         outside = np.any((g < 0) | (g > dims - 1), axis=1)
         g = np.clip(g, 0, dims - 1 - 1e-9)
-        i0 = np.floor(g).astype(np.int64)
-        t = g - i0
-        val = np.zeros(len(p))
-        for dx in (0, 1):
-            wx = t[:, 0] if dx else 1 - t[:, 0]
-            for dy in (0, 1):
-                wy = t[:, 1] if dy else 1 - t[:, 1]
-                for dz in (0, 1):
-                    wz = t[:, 2] if dz else 1 - t[:, 2]
-                    val += wx * wy * wz * self.grid[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
+        # Trilinear interpolation in C (order=1, no spline prefilter): the hottest call of the search.
+        val = map_coordinates(self.grid, g.T, order=1, mode="nearest", prefilter=False)
         return val, outside
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:

@@ -3,7 +3,8 @@
 Real meshes (scans, hole-filled exports) carry zero-area faces and vertices whose face
 normals cancel. The distance field drops their undefined normals; here the faces go
 too when that keeps the surface closed (a zero-area face inside a closed surface adds
-nothing to it). Objects wider than the hand opens are refused with the limit stated.
+nothing to it). Objects wider than the hand opens are refused with the limit stated; one a search found
+no grasp for says why (too large to enclose, or what rejected the candidates).
 """
 from __future__ import annotations
 
@@ -50,11 +51,41 @@ def hand_span(model: HandModel) -> float:
     return float(max(np.linalg.norm(v[i] - thumb) for name, i in tips.items() if name != "thumb"))
 
 
+#: Measured with the embedded hand (bench/bench_real_meshes.py and a ball at 9, 10.5, 11.5, 12.5
+#: and 13.7 cm): balls up to 10.5 cm get force-closure grasps, 11.5 cm and wider get none. The
+#: planner has no spread or two-handed grasps; past this share of the hand's span a failed
+#: search is reported as the object being too large rather than as a planner failure.
+ENCLOSE_FRACTION = 0.75
+
+
+def narrowest_width(mesh: trimesh.Trimesh) -> float:
+    """The object's narrowest width (m): the smallest extent of its oriented bounding box
+    (a tilted plate is thin even when its axis-aligned box is not)."""
+    aabb = float(np.min(mesh.extents))
+    try:
+        return min(aabb, float(np.min(mesh.bounding_box_oriented.primitive.extents)))
+    except Exception:  # a degenerate hull (flat or tiny mesh): the axis-aligned figure stands
+        return aabb
+
+
 def check_size(mesh: trimesh.Trimesh, max_width: float) -> None:
-    """Refuse an object whose smallest extent (m) exceeds ``max_width`` (m): no grasp can span it."""
-    width = float(np.min(mesh.extents))
+    """Refuse an object whose narrowest width (m) exceeds ``max_width`` (m): no grasp can span it."""
+    width = narrowest_width(mesh)
     if max_width > 0 and width > max_width:
         raise ObjectNotPlannable(
-            f"too large: smallest extent {1e3 * width:.1f} mm exceeds the hand's span {1e3 * max_width:.1f} mm "
+            f"too large: narrowest width {1e3 * width:.1f} mm exceeds the hand's span {1e3 * max_width:.1f} mm "
             f"(thumb tip to farthest fingertip, flat hand); scale the object down (per-object scale) or raise "
             f"grasps.max_object_width_mm")
+
+
+def no_grasp_reason(mesh: trimesh.Trimesh, span: float, stats: dict) -> str:
+    """Why planning kept no grasp, for the grasp file and the run's log (``stats``: the planner's)."""
+    width = narrowest_width(mesh)
+    counts = (f"{stats.get('n_force_closure', 0)} of {stats.get('n_executions', 0)} executions force-closure, "
+              f"{stats.get('n_penetration_rejected', 0)} rejected for penetration, "
+              f"{stats.get('n_simulation_rejected', 0)} for dropping the object")
+    if width > ENCLOSE_FRACTION * span:
+        return (f"too large: no grasp found ({counts}); its narrowest width {1e3 * width:.0f} mm is beyond what this "
+                f"planner closes a hand around ({1e3 * ENCLOSE_FRACTION * span:.0f} mm, {ENCLOSE_FRACTION:.0%} of the "
+                f"hand's span; a 10.5 cm ball is the largest measured to work); scale the object down")
+    return f"no grasp passed the checks ({counts}); try more search (grasps.n_chains, grasps.n_steps)"

@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from grasp_planner.annealing import AnnealParams, SearchState, anneal, palm_frame, pose_hand
+from grasp_planner.annealing import AnnealParams, SearchState, anneal, palm_frame
 from grasp_planner.autograsp import CloseParams, close_fingers
 from grasp_planner.eigengrasp import EigengraspBasis
 from grasp_planner.energy import collides

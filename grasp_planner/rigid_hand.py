@@ -107,20 +107,31 @@ class RigidHand:
         return np.einsum("bnij,nj->bni", R[:, part], local) + P[:, part]
 
     def points_inside_parts(self, R: np.ndarray, P: np.ndarray, points: np.ndarray, margin: float = 0.0,
-                            parts: list[int] | None = None) -> np.ndarray:
+                            parts: list[int] | None = None, tree=None) -> np.ndarray:
         """(B,16) count of ``points`` (N,3) inside each posed part hull (shrunk by ``margin`` m).
 
         Points are first culled by each part's bounding sphere, so only the few near a
-        part meet its face planes.
+        part meet its face planes. ``tree``: an optional ``cKDTree`` of ``points`` (the
+        object's collision points are queried thousands of times); with it the culling is a
+        ball query per posed part instead of a (B,N) distance matrix, with the same result.
         """
         B = R.shape[0]
         counts = np.zeros((B, N_PARTS), dtype=np.int64)
         for j in (range(N_PARTS) if parts is None else parts):
             h = self.hulls[j]
             centre = np.einsum("bij,j->bi", R[:, j], self.hull_centres[j] - self.rest_joints[j]) + P[:, j]
-            # |p - c|² < r² without forming (B,N,3) differences.
-            d2 = (points * points).sum(1)[None] - 2.0 * centre @ points.T + (centre * centre).sum(1)[:, None]
-            bi, ni = np.nonzero(d2 < self.hull_radii[j] ** 2)
+            if tree is not None:
+                # Strictly inside the sphere, as the dense test below (ball queries are inclusive).
+                hits = tree.query_ball_point(centre, np.nextafter(self.hull_radii[j], 0.0), workers=1)
+                sizes = np.fromiter((len(x) for x in hits), dtype=np.int64, count=B)
+                if not sizes.any():
+                    continue
+                bi = np.repeat(np.arange(B), sizes)
+                ni = np.concatenate([np.asarray(x, dtype=np.int64) for x in hits if x])
+            else:
+                # |p - c|² < r² without forming (B,N,3) differences.
+                d2 = (points * points).sum(1)[None] - 2.0 * centre @ points.T + (centre * centre).sum(1)[:, None]
+                bi, ni = np.nonzero(d2 < self.hull_radii[j] ** 2)
             if len(bi) == 0:
                 continue
             # Bring the candidate points into the part's rest frame instead of moving every plane.

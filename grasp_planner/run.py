@@ -14,7 +14,7 @@ from typing import Any
 from tqdm import tqdm
 
 from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, hand_record, read_grasp_file, write_grasp_file
-from grasp_planner.object_mesh import check_size, clean_for_planning, hand_span
+from grasp_planner.object_mesh import check_size, clean_for_planning, hand_span, no_grasp_reason
 from grasp_planner.planner import GraspCandidate, PlannerParams, plan_object
 from obman_gen.atomic import write_text
 from obman_gen.hand.model import HandModel, load_hand_model
@@ -101,10 +101,12 @@ def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerPara
     if not mesh.is_watertight:
         raise ValueError(f"{lib.mesh_path(object_id)}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
     mesh, notes = clean_for_planning(mesh)
-    width = hand_span(model) if params.max_object_width is None else params.max_object_width
-    check_size(mesh, width)
+    span = hand_span(model)
+    check_size(mesh, span if params.max_object_width is None else params.max_object_width)
     kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
     stats["mesh_cleaning"] = notes
+    if not kept:
+        stats["no_grasp_reason"] = no_grasp_reason(mesh, span, stats)
     doc = {
         "object_id": object_id, "object_cat": rec["category"], "object_scale": rec["scale"],
         "object_mesh": {"path": rec["mesh"], "sha256": rec["mesh_sha256"]},
@@ -206,6 +208,9 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
         write_text(fail_path, old + "".join(json.dumps(f) + "\n" for f in failures))
     none: list[str] = []
     kept, with2, eps_pos = count_kept(grasps_dir, todo_ids, none)
+    for oid in none[:10]:
+        why = read_grasp_file(grasp_path(grasps_dir, oid))["stats"].get("no_grasp_reason", "no grasp kept")
+        log.warning(f"grasps: {oid}: {why}")
     summary = GraspRunSummary(objects=len(todo_ids), planned=len(results), resumed=resumed, failed=len(failures),
                               kept=kept, objects_with_2=with2, share_eps_positive=eps_pos / max(kept, 1),
                               seconds=time.perf_counter() - t0, objects_without_grasp=len(none))
