@@ -126,7 +126,8 @@ def measure(root: Path, names: list[str] | None = None, params=None) -> dict:
         if path.is_file():
             doc = read_grasp_file(path)
             mesh, orig = lib.load(oid), _original(lib, rec)
-            row.update(kept=len(doc["grasps"]), s=doc["stats"]["t_total_s"], pen_repaired=[], pen_original=[],
+            row.update(kept=len(doc["grasps"]), s=doc["stats"]["t_total_s"], why=doc["stats"].get("no_grasp_reason"),
+                       pen_repaired=[], pen_original=[],
                        contact_repaired=[], contact_original=[], sim=[], open_bodies=0)
             for g in doc["grasps"]:
                 v = model.forward(pose=np.asarray(g["mano_pose"])[None], trans=np.asarray(g["mano_trans"])[None]).verts[0]
@@ -156,6 +157,8 @@ def report(r: dict) -> None:
             unmeasured = f" ({x['open_bodies']} open bodies unmeasured)" if x["open_bodies"] else ""
             extra += (f" s={x['s']:.0f} pen(orig)={max(x['pen_original'], default=0):.2f}{unmeasured} "
                       f"contact(orig)max={max(x['contact_original'], default=0):.2f} sim={[round(s, 1) for s in x['sim']]}")
+        if x.get("why"):
+            extra += f" (no grasp: {x['why']})"
         print(f"  {x['id']}: {x['extents_mm']} mm, repair {x['repair']}, kept {x['kept']}{extra}"
               + (f" warnings {x['warnings']}" if x["warnings"] else ""))
     n = len(rows)
@@ -163,8 +166,9 @@ def report(r: dict) -> None:
     ge2 = sum(x["kept"] >= 2 for x in rows)
     cat = lambda k: [v for x in rows for v in x.get(k, [])]  # noqa: E731
     sims, times = cat("sim"), [x["s"] for x in rows if "s" in x]
-    print(f"objects with >= 1 kept grasp: {ge1}/{n}; with 2: {ge2}/{n} ({100 * ge2 / max(n, 1):.0f}%)  "
-          f"[target: all >= 1, >= 90% with 2]")
+    large = sum(str(x.get("why") or x.get("failed") or "").startswith("too large") for x in rows)
+    print(f"objects with >= 1 kept grasp: {ge1}/{n}; with 2: {ge2}/{n} ({100 * ge2 / max(n, 1):.0f}%); "
+          f"recorded too large: {large}  [target: all >= 1, >= 90% with 2, or recorded too large]")
     print(f"penetration max: original mesh {max(cat('pen_original'), default=0):.2f} mm, repaired "
           f"{max(cat('pen_repaired'), default=0):.2f} mm  [target <= 2 mm on the original]")
     print(f"credited contact distance on the skinned hand, max: to the repaired surface "
