@@ -379,3 +379,29 @@ def test_lp_outside_test_agrees_with_qhull() -> None:
         elif eps > 1e-6:
             inside_seen += 1
     assert outside_seen >= 15 and inside_seen >= 10, (outside_seen, inside_seen)
+
+
+def test_projection_test_never_rejects_a_force_closure_grasp() -> None:
+    """The 3-D projection shortcut is a necessary condition: wherever qhull's 6-D epsilon is
+    positive the projections enclose the origin, and it rejects most one-sided contact sets."""
+    from grasp_planner.quality import _hull, projections_enclose_origin
+
+    rng = np.random.default_rng(11)
+    rejected = closure = 0
+    for trial in range(60):
+        n_c = int(rng.integers(3, 7))
+        normals = rng.normal(size=(n_c, 3))
+        if trial % 3 == 0:
+            normals[:, 1] = np.abs(normals[:, 1]) + 0.3  # one-sided
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        points = 0.04 * normals + rng.normal(scale=0.005, size=(n_c, 3))
+        w = friction_cone_wrenches(points, normals, np.zeros(3), 0.05, 0.5, 4)
+        hull = _hull(w)
+        eps = -np.max(hull.equations[:, -1]) if hull is not None else -1.0
+        if eps > 1e-9:
+            closure += 1
+            assert projections_enclose_origin(w), trial
+        if not projections_enclose_origin(w):
+            rejected += 1
+            assert eps <= 1e-9
+    assert closure >= 5 and rejected >= 10, (closure, rejected)
