@@ -40,16 +40,14 @@ def planned_objects(tmp_path_factory, hand_model):
     render test module (read only: tests render into their own folders)."""
     import json
 
-    from grasp_planner.planner import PlannerParams
     from grasp_planner.run import plan_manifest
     from obman_gen.objects.manifest import build_object_manifest
+    from tiny_pipeline import tiny_planner
 
     root = tmp_path_factory.mktemp("pipeline")
     man = root / "manifests"
     build_object_manifest(out_dir=man, mesh_dir=root / "meshes", base_seed=0, per_category=3,
                           categories=("can", "bottle"), split_fractions=(1.0, 0.0, 0.0), verbose=False)
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
     lib_ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
-    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=lib_ids, params=p)
+    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=lib_ids, params=tiny_planner())
     return root

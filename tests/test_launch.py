@@ -12,19 +12,17 @@ from pathlib import Path
 
 import pytest
 
-from grasp_planner.planner import PlannerParams
-from grasp_planner.run import plan_manifest
 from obman_gen.config import load_config
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.launch import LaunchError, launch
 from obman_gen.objects.manifest import build_object_manifest
 from procs import worker_pids
+import tiny_pipeline
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
 TINY_PLANNER = ("grasps.n_chains=8", "grasps.n_steps=60", "grasps.simulate=false")
-TINY_RENDER = ("render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
-               "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.n_val=0", "render.n_test=0")
+TINY_RENDER = tiny_pipeline.TINY_RENDER + ("render.n_val=0", "render.n_test=0")
 
 
 def _manifest(root: Path, per_category: int, categories=("can", "bottle")) -> Path:
@@ -35,15 +33,9 @@ def _manifest(root: Path, per_category: int, categories=("can", "bottle")) -> Pa
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory, hand_model):
-    """Two train objects with planned grasps, for the render launches."""
-    root = tmp_path_factory.mktemp("launch")
-    man = _manifest(root, 3)
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
-    ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
-    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=ids, params=p)
-    return root
+def planned(planned_objects):
+    """Two train objects with planned grasps, for the render launches (planned once per session)."""
+    return planned_objects
 
 
 def _sets(man: Path, out: Path, extra=()) -> list[str]:

@@ -15,10 +15,10 @@ import cv2
 import numpy as np
 import pytest
 
-from obman_gen.config import load_config
 from obman_gen.dataset.layout import sample_paths
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.dataset.writer import read_meta
+from tiny_pipeline import render_cfg
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
@@ -30,12 +30,7 @@ def planned(planned_objects):
 
 
 def _cfg(root: Path, out: Path, n: int = 3, extra: tuple[str, ...] = ()):
-    return load_config(None, [
-        f"paths.manifests_dir={json.dumps(str(root / 'manifests'))}", f"paths.out_dir={json.dumps(str(out))}",
-        f"render.n_train={n}", "render.n_val=0", "render.n_test=0", f"render.shard_size={n}",
-        "render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
-        "render.min_hand_pixels=12", "render.min_obj_pixels=12", *extra,
-    ])
+    return render_cfg(root / "manifests", out, n_train=n, extra=extra)
 
 
 def _render(cfg, in_process=True):

@@ -1,8 +1,8 @@
 """Resume equals an uninterrupted run: a shard killed mid-render (SIGKILL of the real CLI and its
 worker) and run again writes the same files as a run that was never interrupted, and so does a
 run with another shard size, rendering its shards in reverse order, in this process instead of a
-worker, and one spread over two concurrent workers. Annotations, segmentation, depth (PNG and EXR) and object models are compared bit for bit;
-JPEGs within ``RGB_TOL`` grey levels (they are identical when Cycles is, which it is here on CPU)."""
+worker, one spread over two concurrent workers, and one rendered as Ray tasks. Annotations,
+segmentation, depth (PNG and EXR) and object models are compared bit for bit; JPEGs within ``RGB_TOL`` grey levels (they are identical when Cycles is, which it is here on CPU)."""
 from __future__ import annotations
 
 import json
@@ -65,7 +65,27 @@ def _assert_same_samples(a: Path, b: Path, n: int) -> float:
     return worst
 
 
-def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, tmp_path):  # noqa: F811
+@pytest.fixture(scope="module")
+def reference(planned, tmp_path_factory) -> Path:  # noqa: F811
+    """The reference: never interrupted, shards of 2 rendered last-first, in this process."""
+    from render.shard import render_shard
+
+    ref = tmp_path_factory.mktemp("resume") / "ref"
+    cfg = _cfg(planned, ref, n=N, extra=("render.shard_size=2",))
+    for shard in (1, 0):
+        s = render_shard(cfg, shard, progress=False, in_process=True)
+        assert s.rendered == 2 and not s.failed
+    rep = verify_dataset(ref)
+    assert rep.ok, rep.problems
+    # Resampled samples (attempt > 0) are among those compared.
+    assert any(read_meta(sample_paths(ref, "train", i)["meta"])["attempt"] > 0 for i in range(N))
+    # Different indices are different samples (the comparisons below are not vacuous).
+    assert not np.array_equal(read_meta(sample_paths(ref, "train", 0)["meta"])["coords_3d"],
+                              read_meta(sample_paths(ref, "train", 1)["meta"])["coords_3d"])
+    return ref
+
+
+def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, reference, tmp_path):  # noqa: F811
     out = tmp_path / "killed"
     sets = [f"paths.manifests_dir={json.dumps(str(planned / 'manifests'))}", f"paths.out_dir={json.dumps(str(out))}",
             f"render.n_train={N}", "render.n_val=0", "render.n_test=0", f"render.shard_size={N}",
@@ -85,17 +105,9 @@ def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, tmp_path)
     assert res.returncode == 0, res.stdout + res.stderr
     assert f"{N - done} rendered" in res.stdout
 
-    # The reference: never interrupted, shards of 2 rendered last-first, in this process.
-    from render.shard import render_shard
-
-    ref = tmp_path / "ref"
-    cfg = _cfg(planned, ref, n=N, extra=("render.shard_size=2",))
-    for shard in (1, 0):
-        s = render_shard(cfg, shard, progress=False, in_process=True)
-        assert s.rendered == 2 and not s.failed
-    for d in (out, ref):
-        rep = verify_dataset(d)
-        assert rep.ok, rep.problems
+    rep = verify_dataset(out)
+    assert rep.ok, rep.problems
+    ref = reference
     worst = _assert_same_samples(out, ref, N)
     # A third: shards of one sample over two concurrent workers (obman-gen launch, local pool).
     from obman_gen.launch import launch
@@ -105,8 +117,20 @@ def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, tmp_path)
     assert s.tasks == N and not s.failed_tasks and len({p for v in s.worker_pids.values() for p in v}) == 2
     worst = max(worst, _assert_same_samples(pool, ref, N))
     print(f"largest JPEG difference: {worst} grey levels")
-    # Resampled samples (attempt > 0) are among those compared.
-    assert any(read_meta(sample_paths(ref, "train", i)["meta"])["attempt"] > 0 for i in range(N))
-    # Different indices are different samples (the comparison above is not vacuous).
-    assert not np.array_equal(read_meta(sample_paths(ref, "train", 0)["meta"])["coords_3d"],
-                              read_meta(sample_paths(ref, "train", 1)["meta"])["coords_3d"])
+
+
+def test_ray_workers_render_the_same_samples(planned, reference, tmp_path):  # noqa: F811
+    """The same samples rendered as Ray tasks (a local Ray instance, two workers, shards of 2, one
+    Cycles thread each) as in this process: annotations bit-exact, JPEGs within RGB_TOL."""
+    pytest.importorskip("ray")
+    from obman_gen.launch import launch
+
+    out = tmp_path / "ray"
+    s = launch(_cfg(planned, out, n=N, extra=("render.shard_size=2",)), "render", "ray", jobs=2, retries=0,
+               progress=False)
+    assert s.tasks == 2 and not s.failed_tasks and s.units_done == N, s
+    pids = {p for v in s.worker_pids.values() for p in v}
+    assert pids and os.getpid() not in pids, s.worker_pids  # rendered in Ray worker processes, not here
+    rep = verify_dataset(out)
+    assert rep.ok, rep.problems
+    print(f"largest JPEG difference (ray vs in-process): {_assert_same_samples(out, reference, N)} grey levels")

@@ -13,10 +13,9 @@ import trimesh
 pytest.importorskip("bpy")
 
 from test_shapenet import BOTTLE, _cylinder_uv, _normalise, _write_shapenet_obj  # noqa: E402
+from tiny_pipeline import render_cfg, tiny_planner  # noqa: E402
 
-from grasp_planner.planner import PlannerParams  # noqa: E402
 from grasp_planner.run import plan_manifest  # noqa: E402
-from obman_gen.config import load_config  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
@@ -37,19 +36,14 @@ def test_shapenet_object_is_rendered_at_its_manifest_scale(tmp_path, hand_model)
                           categories=("bottle",), shapenet_root=sn, split_fractions=(1.0, 0.0, 0.0), verbose=False)
     rec = json.loads((man / "objects.jsonl").read_text().splitlines()[1])
     assert rec["source"] == "shapenet" and rec["id"] == f"shapenet/{BOTTLE}/9c1bottle"
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 12, 90, 8
-    summary = plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=[rec["id"]], params=p)
+    summary = plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=[rec["id"]],
+                             params=tiny_planner(n_chains=12, n_steps=90))
     assert summary.planned == 1 and summary.kept >= 1, summary
 
     from render.shard import render_shard
 
     out = tmp_path / "ds"
-    cfg = load_config(None, [
-        f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}",
-        "render.n_train=2", "render.n_val=0", "render.n_test=0", "render.shard_size=2",
-        "render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
-        "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.body=false"])
+    cfg = render_cfg(man, out, n_train=2, extra=("render.body=false",))
     s = render_shard(cfg, 0, progress=False, in_process=True)
     assert s.rendered == 2 and not s.failed
     rep = verify_dataset(out, hand=hand_model)  # includes: the model, moved by affine_transform, on its pixels

@@ -2,21 +2,19 @@
 background images (splits by object instance and by image), and the dataset verifies."""
 from __future__ import annotations
 
-import json
 
 import pytest
 
 pytest.importorskip("bpy")
 
-from grasp_planner.planner import PlannerParams  # noqa: E402
 from grasp_planner.run import plan_manifest  # noqa: E402
 from obman_gen.backgrounds import library_from_config  # noqa: E402
-from obman_gen.config import load_config  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
 from obman_gen.objects.library import ObjectLibrary  # noqa: E402
 from obman_gen.objects.manifest import build_object_manifest  # noqa: E402
+from tiny_pipeline import render_cfg, tiny_planner  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
@@ -28,18 +26,12 @@ def test_val_and_test_splits_render_from_their_own_objects_and_backgrounds(tmp_p
     lib = ObjectLibrary(man / "objects.jsonl")
     by_split = {s: set(lib.ids(split=s)) for s in ("train", "val", "test")}
     assert all(len(v) == 1 for v in by_split.values()), by_split  # one object per split (seed 0)
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
-    assert plan_manifest(man / "objects.jsonl", man / "grasps", 0, params=p).planned == 3
+    assert plan_manifest(man / "objects.jsonl", man / "grasps", 0, params=tiny_planner()).planned == 3
 
     from render.shard import render_shard
 
     out = tmp_path / "ds"
-    cfg = load_config(None, [
-        f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}",
-        "render.n_train=1", "render.n_val=1", "render.n_test=1", "render.shard_size=1",
-        "render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
-        "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.body=false"])
+    cfg = render_cfg(man, out, n_train=1, n_val=1, n_test=1, shard_size=1, extra=("render.body=false",))
     for shard in range(3):  # the plan: train, val, test
         s = render_shard(cfg, shard, progress=False, in_process=True)
         assert s.rendered == 1 and not s.failed

@@ -129,12 +129,16 @@ def test_hand_in_object_view(ds):
 
 
 # -------------------------------------------------------------------- visibility thresholds
-def test_too_few_hand_pixels(ds):
-    counts = [_visible(ds, i)[0] for i in range(N)]
-    k = int(np.argmin(counts))
-    _set_threshold(ds, "min_hand_pixels", counts[k] + 1)
-    _only(ds, rf"^train/{k:08d}: {counts[k]} hand pixels < {counts[k] + 1}$",
-          n=sum(c < counts[k] + 1 for c in counts))
+@pytest.mark.parametrize("key, which, problem", [("min_hand_pixels", 0, "{n} hand pixels < {t}"),
+                                                   ("min_obj_pixels", 1, "{n} object pixels (object view) < {t}")])
+def test_too_few_visible_pixels(ds, key, which, problem):
+    """The dataset claims a threshold one above its smallest count: exactly the samples under it
+    are named, each with its own count (counted here from the segmentation)."""
+    counts = [_visible(ds, i)[which] for i in range(N)]
+    t = min(counts) + 1
+    _set_threshold(ds, key, t)
+    probs = verify_dataset(ds).problems
+    assert sorted(probs) == sorted(f"train/{i:08d}: " + problem.format(n=c, t=t) for i, c in enumerate(counts) if c < t)
 
 
 def test_too_few_hand_pixels_in_the_image(ds):
@@ -143,14 +147,6 @@ def test_too_few_hand_pixels_in_the_image(ds):
     s[..., 0][np.isin(s[..., 0], (21, 22, 23, 24))] = 20
     _write_png(ds, 2, "segm", s)
     _only(ds, r"^train/00000002: 0 hand pixels < 12$")
-
-
-def test_too_few_object_pixels(ds):
-    counts = [_visible(ds, i)[1] for i in range(N)]
-    k = int(np.argmin(counts))
-    _set_threshold(ds, "min_obj_pixels", counts[k] + 1)
-    _only(ds, rf"^train/{k:08d}: {counts[k]} object pixels \(object view\) < {counts[k] + 1}$",
-          n=sum(c < counts[k] + 1 for c in counts))
 
 
 def test_object_too_occluded(ds):
