@@ -8,13 +8,27 @@ from obman_gen.seeding import derive_rng, derive_seed
 
 
 def test_derived_streams_are_deterministic_and_distinct():
+    """The same stream in another process with another string-hash salt (a stream keyed by Python's
+    salted ``hash`` or by any process state would differ), and distinct streams for distinct keys."""
+    import json
+    import os
+    import subprocess
+    import sys
+
     a = derive_rng(7, "render", 12, 0).random(4)
-    np.testing.assert_array_equal(a, derive_rng(7, "render", 12, 0).random(4))
+    code = ("import json; from obman_gen.seeding import derive_rng, derive_seed; "
+            "print(json.dumps([derive_rng(7, 'render', 12, 0).random(4).tolist(), derive_seed(7, 'x', 'a')]))")
+    for salt in ("1", "2"):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                             env={**os.environ, "PYTHONHASHSEED": salt}).stdout
+        there, seed_there = json.loads(out.splitlines()[-1])
+        np.testing.assert_array_equal(a, there)
+        assert derive_seed(7, "x", "a") == seed_there
     others = [derive_rng(7, "render", 12, 1), derive_rng(7, "render", 13, 0), derive_rng(8, "render", 12, 0),
               derive_rng(7, "grasps", 12, 0), derive_rng(7, "render", "12", 0)]
     for g in others:
         assert not np.array_equal(a, g.random(4))
-    assert derive_seed(7, "x", "a") == derive_seed(7, "x", "a") != derive_seed(7, "x", "b")
+    assert derive_seed(7, "x", "a") != derive_seed(7, "x", "b")
 
 
 def test_stage_and_item_do_not_alias():

@@ -104,7 +104,9 @@ def test_keys_shapes_dtypes(dataset_root, mode):
             assert s["pca_pose"].shape == (45,) and s["shape"].shape == (10,) and s["side"] == "right"
             assert s["hand_mask"].dtype == torch.bool
             assert np.array_equal(s["hand_mask"].numpy(), np.isin(labels, (22, 24)))
-            assert torch.equal(s["joints3d_cv"], s["joints3d"] * torch.tensor([1.0, -1.0, -1.0]))
+            # The camera-frame joints project with K onto the truth's 2-D keypoints.
+            uv = _project(s["K"], s["joints3d_cv"]).numpy()
+            assert np.abs(uv - np.asarray(truth[s["index"]]["meta"]["coords_2d"], np.float64)).max() < 1e-3
         if mode != "hand":
             assert s["obj_points"].shape == (100, 3) and s["affine_transform"].shape == (4, 4)
             assert s["obj_scale"].shape == () and isinstance(s["class_id"], str)
@@ -169,7 +171,11 @@ def test_object_points_land_where_affine_puts_them(dataset_root, k):
     v, f = box_mesh()
     assert np.allclose(s["obj_verts"].numpy(), v @ A[:3, :3].T + A[:3, 3], atol=1e-5)
     assert torch.equal(s["obj_faces"], torch.from_numpy(f))
-    assert torch.equal(s["obj_points_cv"], s["obj_points"] * torch.tensor([1.0, -1.0, -1.0]))
+    # The camera-frame points project with K onto the object's pixels of the truth's O view.
+    uv = np.floor(_project(s["K"], s["obj_points_cv"]).numpy()).astype(int)
+    o_mask = truth[s["index"]]["views"]["O"].labels == 100
+    inside = (uv >= 0).all(1) & (uv[:, 0] < o_mask.shape[1]) & (uv[:, 1] < o_mask.shape[0])
+    assert inside.mean() > 0.9 and o_mask[uv[inside, 1], uv[inside, 0]].mean() > 0.99
     # Deterministic per (seed, epoch, sample); another epoch or seed draws other points.
     assert torch.equal(ds[k]["obj_points"], s["obj_points"])
     ds.set_epoch(1)

@@ -23,11 +23,16 @@ def _cfg(out: Path, n: int, shard_size: int):
         "render.min_obj_visibility=0.05"])
 
 
+def _ranges(plan: dict) -> list[tuple[str, int, int]]:
+    return [(x["split"], x["start"], x["stop"]) for x in plan["shards"]]
+
+
 def test_other_plan_refused_before_the_plan_file_is_touched(tmp_path):
     out = tmp_path / "ds"
     a = _cfg(out, 4, 2)
-    assert load_or_create_plan(a) == plan_from_config(a)
     plan_file = tmp_path / "manifests" / "render_plan.json"
+    assert _ranges(load_or_create_plan(a)) == [("train", 0, 2), ("train", 2, 4)]  # 4 samples in shards of 2
+    assert _ranges(json.loads(plan_file.read_text())) == [("train", 0, 2), ("train", 2, 4)]
     _prepare_dataset_dir(a, out, plan_from_config(a))
     fabricate_dataset(out, ids=range(2), size=64)  # shard 0 rendered under plan a
     before = plan_file.read_bytes()
@@ -49,9 +54,10 @@ def test_plan_of_a_dataset_not_started_is_rewritten_with_a_warning(tmp_path, cap
     load_or_create_plan(a)
     _prepare_dataset_dir(a, out, plan_from_config(a))  # a card, no sample yet
     with caplog.at_level(logging.WARNING, logger="render.plan"):
-        assert load_or_create_plan(b) == plan_from_config(b)
+        assert _ranges(load_or_create_plan(b)) == [("train", 0, 2), ("train", 2, 4), ("train", 4, 6)]
     assert "rewritten" in caplog.text and "'train': 4" in caplog.text and "'train': 6" in caplog.text
-    assert json.loads((tmp_path / "manifests" / "render_plan.json").read_text()) == plan_from_config(b)
+    assert _ranges(json.loads((tmp_path / "manifests" / "render_plan.json").read_text())) == \
+        [("train", 0, 2), ("train", 2, 4), ("train", 4, 6)]
     caplog.clear()
     with caplog.at_level(logging.WARNING, logger="render.plan"):
         load_or_create_plan(b)  # unchanged: nothing written, nothing said

@@ -201,6 +201,28 @@ def test_affine_transform_off_the_object_mask(ds):
     _only(ds, r"^train/00000000: only \d+% of the object model, moved by affine_transform, projects onto")
 
 
+def test_coords_2d_off_the_projection_of_coords_3d(ds):
+    def shift(meta):
+        meta["coords_2d"] = np.asarray(meta["coords_2d"]) + [0.5, 0.0]  # half a pixel: still on the hand
+
+    _edit_meta(ds, 1, shift)
+    _only(ds, r"^train/00000001: coords_2d differs from the projection of coords_3d by 0\.5000 px$")
+
+
+def test_cam_intr_is_not_the_dataset_camera(ds):
+    def refocus(meta):
+        K = np.asarray(meta["cam_intr"], np.float64).copy()
+        K[0, 0] += 0.01  # a hundredth of a pixel: no projection moves visibly, the camera differs
+        meta["cam_intr"] = K
+        # The keypoints re-projected with that camera: only the camera check can catch it.
+        X = np.asarray(meta["coords_3d"], np.float64) * [1.0, -1.0, -1.0]
+        uv = X @ K.T
+        meta["coords_2d"] = uv[:, :2] / uv[:, 2:]
+
+    _edit_meta(ds, 0, refocus)
+    _only(ds, r"^train/00000000: cam_intr \(focal [\d.]+, centre 24,24\) is not the dataset's camera")
+
+
 def test_missing_meta_key(ds):
     _edit_meta(ds, 1, lambda meta: meta.pop("obj_depth_max"))
     _only(ds, r"^train/00000001: meta lacks \['obj_depth_max'\]$")
@@ -211,6 +233,15 @@ def test_missing_file(ds):
     sample_paths(ds, "train", 2)["depth_exr"].unlink()
     _resign(ds, 2)  # the record no longer lists it: only the sample check can miss it
     _only(ds, r"^train/00000002: missing depth_exr \(.*00000002\.exr\)$")
+
+
+def test_missing_object_model(ds):
+    """The object model a sample names is gone (every sample of that object is named)."""
+    meta = read_meta(sample_paths(ds, "train", 0)["meta"])
+    model = ds / Path(meta["obj_path"]).with_suffix(".pkl")
+    model.unlink()
+    users = [i for i in range(N) if read_meta(sample_paths(ds, "train", i)["meta"])["obj_path"] == meta["obj_path"]]
+    assert sorted(verify_dataset(ds).problems) == sorted(f"train/{i:08d}: object model {model} missing" for i in users)
 
 
 def test_missing_file_is_also_missing_from_the_record(ds):
