@@ -181,7 +181,8 @@ def test_splits_are_stable_when_objects_are_added(tmp_path: Path, tree) -> None:
 def test_assign_split_is_a_deterministic_partition() -> None:
     ids = [f"procedural/bottle/{i:06d}" for i in range(3000)]
     splits = [assign_split(i, 5, (0.7, 0.15, 0.15)) for i in ids]
-    assert splits == [assign_split(i, 5, (0.7, 0.15, 0.15)) for i in ids]
+    # A function of (seed, id) alone: the same splits drawn in another order (no state carried between calls).
+    assert splits[::-1] == [assign_split(i, 5, (0.7, 0.15, 0.15)) for i in reversed(ids)]
     counts = {s: splits.count(s) for s in ("train", "val", "test")}
     assert sum(counts.values()) == len(ids)  # every object in exactly one split
     assert abs(counts["train"] / len(ids) - 0.7) < 0.03 and abs(counts["test"] / len(ids) - 0.15) < 0.03

@@ -40,7 +40,9 @@ def test_view_writes_a_recording_of_the_sample(tmp_path):
     np.testing.assert_allclose(obj, s["obj_verts"].numpy() * [1, -1, -1], atol=1e-6)
     assert np.array(got[("/world/object/mesh", "Mesh3D:triangle_indices")]).shape == tuple(s["obj_faces"].shape)
     K = np.array(got[("/world/camera", "Pinhole:image_from_camera")]).reshape(3, 3)
-    assert np.allclose(K.T, s["K"].numpy()) or np.allclose(K, s["K"].numpy())  # column-major storage
+    # Rerun stores a 3x3 column-major: read back row-major it is K transposed (a transposed K fails).
+    assert not np.allclose(s["K"].numpy(), s["K"].numpy().T)
+    np.testing.assert_allclose(K.T, s["K"].numpy())
     np.testing.assert_allclose(np.array(got[("/world/camera/image/keypoints", "Points2D:positions")]),
                                s["joints2d"].numpy(), atol=1e-4)
     h, w = s["image"].shape[1:]
