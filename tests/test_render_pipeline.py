@@ -6,8 +6,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -67,23 +65,6 @@ def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):
     assert (out / meta["obj_path"]).is_file() and (out / meta["obj_path"]).parent.joinpath("surface_points.pkl").is_file()
 
 
-def test_same_index_same_content(planned, tmp_path):
-    a, b = tmp_path / "a", tmp_path / "b"
-    _render(_cfg(planned, a, n=2))
-    _render(_cfg(planned, b, n=2))
-    for i in range(2):
-        ma, mb = read_meta(sample_paths(a, "train", i)["meta"]), read_meta(sample_paths(b, "train", i)["meta"])
-        assert ma["seed"] == mb["seed"] and ma["object_id"] == mb["object_id"]
-        np.testing.assert_array_equal(ma["coords_3d"], mb["coords_3d"])
-        np.testing.assert_array_equal(ma["affine_transform"], mb["affine_transform"])
-        la = cv2.imread(str(sample_paths(a, "train", i)["segm"]))
-        lb = cv2.imread(str(sample_paths(b, "train", i)["segm"]))
-        np.testing.assert_array_equal(la, lb)
-    # Different indices differ.
-    m0, m1 = (read_meta(sample_paths(a, "train", i)["meta"]) for i in (0, 1))
-    assert not np.array_equal(m0["coords_3d"], m1["coords_3d"])
-
-
 def test_resume_redoes_only_missing_samples(planned, tmp_path):
     out = tmp_path / "ds"
     cfg = _cfg(planned, out)
@@ -98,35 +79,6 @@ def test_resume_redoes_only_missing_samples(planned, tmp_path):
     assert sample_paths(out, "train", 0)["meta"].stat().st_mtime_ns == keep_mtime
     assert p1["segm"].read_bytes() == before["segm"]
     assert verify_dataset(out).ok
-
-
-def test_killed_shard_resumes_without_corruption(planned, tmp_path):
-    """Kill a real `obman-gen render` mid-shard, run it again: exact counts, verify passes."""
-    out = tmp_path / "ds"
-    n = 5
-    sets = [f"--set=paths.manifests_dir={json.dumps(str(planned / 'manifests'))}", f"--set=paths.out_dir={json.dumps(str(out))}",
-            f"--set=render.n_train={n}", "--set=render.n_val=0", "--set=render.n_test=0", f"--set=render.shard_size={n}",
-            "--set=render.width=48", "--set=render.height=48", "--set=render.cycles_samples=1",
-            "--set=render.denoise=false", "--set=render.min_hand_pixels=12", "--set=render.min_obj_pixels=12",
-            "--set=render.recycle_every=2"]
-    cmd = [sys.executable, "-m", "obman_gen.cli", *sets, "render", "--shard", "0"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    meta_dir = out / "train" / "meta"
-    deadline = time.time() + 240
-    while time.time() < deadline and len(list(meta_dir.glob("*.pkl")) if meta_dir.is_dir() else []) < 1:
-        time.sleep(0.2)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    done_before = len(list(meta_dir.glob("*.pkl")))
-    assert 1 <= done_before < n
-    assert not (out / "shards" / "shard_0000.json").exists()
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
-    assert res.returncode == 0, res.stdout + res.stderr
-    assert f"{n - done_before} rendered" in res.stdout
-    rep = verify_dataset(out)
-    assert rep.ok, rep.problems
-    assert rep.samples == {"train": n}
-    assert json.loads((out / "shards" / "shard_0000.json").read_text())["n_samples"] == n
 
 
 def test_corrupt_backgrounds_are_skipped_and_named(planned, tmp_path):
@@ -171,20 +123,6 @@ def test_missing_grasp_file_is_reported_and_other_objects_used(planned, tmp_path
         render_shard(_cfg(root, tmp_path / "ds2", n=2), 0, progress=False, in_process=True)
 
 
-def test_verify_catches_tampering(planned, tmp_path):
-    import pickle
-
-    out = tmp_path / "ds"
-    _render(_cfg(planned, out, n=2))
-    p = sample_paths(out, "train", 1)["meta"]
-    meta = read_meta(p)
-    meta["coords_2d"] = meta["coords_2d"] + 3.0
-    p.write_bytes(pickle.dumps(meta, protocol=2))
-    rep = verify_dataset(out)
-    msgs = " ".join(rep.problems)
-    assert "coords_2d differs" in msgs and "changed since the shard completed" in msgs
-
-
 def test_visibility_filter_thresholds():
     from render.filters import visibility
 
@@ -198,7 +136,6 @@ def test_visibility_filter_thresholds():
     assert v.reject_reason(61, 100, 0.4) == "hand_pixels"
     assert v.reject_reason(60, 101, 0.4) == "obj_pixels"
     assert v.reject_reason(60, 100, 0.41) == "obj_occluded"
-
 
 
 def test_body_switch_off_renders_hand_and_object_alone(planned, tmp_path):

@@ -20,6 +20,7 @@ import pytest
 pytest.importorskip("bpy")
 
 from test_render_pipeline import _cfg, planned  # noqa: E402,F401  (planned: the shared fixture)
+from tiny_pipeline import TINY_RENDER  # noqa: E402
 
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import verify_dataset  # noqa: E402
@@ -88,9 +89,8 @@ def reference(planned, tmp_path_factory) -> Path:  # noqa: F811
 def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, reference, tmp_path):  # noqa: F811
     out = tmp_path / "killed"
     sets = [f"paths.manifests_dir={json.dumps(str(planned / 'manifests'))}", f"paths.out_dir={json.dumps(str(out))}",
-            f"render.n_train={N}", "render.n_val=0", "render.n_test=0", f"render.shard_size={N}",
-            "render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
-            "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.recycle_every=2"]
+            f"render.n_train={N}", "render.n_val=0", "render.n_test=0", f"render.shard_size={N}", *TINY_RENDER,
+            "render.recycle_every=2"]
     cmd = [sys.executable, "-m", "obman_gen.cli", *(f"--set={s}" for s in sets), "render", "--shard", "0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     meta_dir = out / "train" / "meta"
@@ -101,12 +101,15 @@ def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, reference
     proc.wait()
     done = len(list(meta_dir.glob("*.pkl")))
     assert 1 <= done < N, "the kill came too late or too early; the test proves nothing"
+    assert not (out / "shards" / "shard_0000.json").exists()  # no completion record for a killed shard
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
     assert f"{N - done} rendered" in res.stdout
 
     rep = verify_dataset(out)
     assert rep.ok, rep.problems
+    assert rep.samples == {"train": N}
+    assert json.loads((out / "shards" / "shard_0000.json").read_text())["n_samples"] == N
     ref = reference
     worst = _assert_same_samples(out, ref, N)
     # A third: shards of one sample over two concurrent workers (obman-gen launch, local pool).
