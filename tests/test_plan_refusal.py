@@ -62,3 +62,17 @@ def test_plan_of_a_dataset_not_started_is_rewritten_with_a_warning(tmp_path, cap
     with caplog.at_level(logging.WARNING, logger="render.plan"):
         load_or_create_plan(b)  # unchanged: nothing written, nothing said
     assert not caplog.text
+
+
+def test_plan_command_prints_the_shard_count_and_renders_nothing(tmp_path, capsys):
+    """`obman-gen render --plan` (the SLURM recipe): the shard count N of the plan, nothing rendered."""
+    from obman_gen.cli import main
+
+    out, man = tmp_path / "ds", tmp_path / "manifests"
+    sets = [f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}",
+            "render.n_train=5", "render.n_val=1", "render.n_test=0", "render.shard_size=2"]
+    assert main([*(f"--set={s}" for s in sets), "render", "--plan", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    want = [("train", 0, 2), ("train", 2, 4), ("train", 4, 5), ("val", 0, 1)]  # ceil(5/2) + ceil(1/2)
+    assert doc["shards"] == len(want) and _ranges(json.loads(Path(doc["plan"]).read_text())) == want
+    assert not out.exists()  # no card, no sample: a plan only
