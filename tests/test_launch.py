@@ -92,6 +92,21 @@ def test_workers_are_recycled_after_n_tasks(tmp_path, engine):
         assert len({p for v in s.worker_pids.values() for p in v}) == 1, s.worker_pids
 
 
+def test_batch_puts_several_objects_in_one_task(tmp_path):
+    """--batch 2: two objects, one task, both planned (and a second launch skips the batch)."""
+    man = _manifest(tmp_path, 2, categories=("can",))
+    cfg = load_config(None, _sets(man, tmp_path / "ds", ("grasps.n_chains=2", "grasps.n_steps=5",
+                                                         "grasps.simulate=false")))
+    s = launch(cfg, "grasps", "local", jobs=1, batch=2, progress=False)
+    assert s.tasks == 1 and s.units_done == 2 and not s.failed_tasks, s
+    from grasp_planner.grasp_file import grasp_path
+    from obman_gen.objects.library import ObjectLibrary
+
+    assert all(grasp_path(man / "grasps", i).is_file() for i in ObjectLibrary(man / "objects.jsonl").ids())
+    again = launch(cfg, "grasps", "local", jobs=1, batch=2, progress=False)
+    assert again.tasks == 0 and again.skipped == 2
+
+
 def _launch_cmd(planned: Path, out: Path, engine: str, n_shards: int, shard_size: int) -> list[str]:
     sets = _sets(planned / "manifests", out, TINY_RENDER + (f"render.n_train={n_shards * shard_size}",
                                                             f"render.shard_size={shard_size}"))
