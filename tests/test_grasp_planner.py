@@ -76,6 +76,8 @@ def test_closing_stops_at_contact(hand_model):
 def test_plan_is_deterministic_and_touches(hand_model):
     mesh = generate("can", derive_rng(0, "objects", "test-can"))
     a, sa = plan_object(hand_model, mesh, derive_rng(5, "grasps", "can"), small_params())
+    # Another seed planned in between: state left behind by a plan (caches, RNGs) must not change the next.
+    other = plan_object(hand_model, mesh, derive_rng(6, "grasps", "can"), small_params())[0]
     b, sb = plan_object(hand_model, mesh, derive_rng(5, "grasps", "can"), small_params())
     assert len(a) >= 1 and len(a) == len(b)
     for x, y in zip(a, b):
@@ -88,7 +90,6 @@ def test_plan_is_deterministic_and_touches(hand_model):
     dist = np.abs(trimesh.proximity.signed_distance(mesh, verts))
     assert dist.min() < 0.003
     assert penetration_depth(verts, hand_model.faces, mesh.vertices, mesh.faces) <= 0.002
-    other = plan_object(hand_model, mesh, derive_rng(6, "grasps", "can"), small_params())[0]
     assert not other or not np.array_equal(other[0].mano_pose, g.mano_pose)  # another seed, another result
 
 

@@ -63,6 +63,23 @@ def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):
         assert (out / "hand_model" / f"EMBEDDED_{side.upper()}.pkl").read_bytes() == embedded_hand_bytes(side)
     assert (out / "body_model" / "EMBEDDED_BODY.npz").read_bytes() == shipped_bytes(BODY_FILE)
     assert (out / meta["obj_path"]).is_file() and (out / meta["obj_path"]).parent.joinpath("surface_points.pkl").is_file()
+    # docs/dataset_format.md's meta contract, from the files themselves.
+    from obman_gen.data.io import read_exr_channel
+
+    for i in range(3):
+        paths = sample_paths(out, "train", i)
+        assert paths["meta"].read_bytes()[:2] == b"\x80\x02"  # pickle protocol 2 (Python 2 readers)
+        m = read_meta(paths["meta"])
+        for key in ("coords_2d", "coords_3d", "verts_3d", "hand_pose", "pca_pose", "affine_transform"):
+            assert m[key].dtype == np.float32, key
+        np.testing.assert_allclose(m["pca_pose"], m["hand_pose"][3:] @ np.linalg.inv(hand_model.hands_components),
+                                   atol=1e-4)
+        # 8-bit depth: '*depth_min' holds the far value, '*depth_max' the near one, as the EXR shows.
+        for view, prefix in (("HO", ""), ("H", "hand_"), ("O", "obj_")):
+            exr = read_exr_channel(paths["depth_exr"], view, i)
+            fg = exr[exr > 0]
+            assert m[f"{prefix}depth_min"] == pytest.approx(fg.max(), abs=1e-4) == m[f"{prefix}depth_far"]
+            assert m[f"{prefix}depth_max"] == pytest.approx(fg.min(), abs=1e-4) == m[f"{prefix}depth_near"]
 
 
 def test_resume_redoes_only_missing_samples(planned, tmp_path):
