@@ -78,7 +78,11 @@ def test_plain_data_loads_at_every_protocol_and_numpy_spelling():
         out = safe_loads(pickle.dumps(obj, protocol=proto))
         assert out.keys() == obj.keys()
         assert all(type(out[k]) is type(obj[k]) for k in obj), proto
-        np.testing.assert_array_equal(out["a"], obj["a"])
+        for k, v in obj.items():  # every value, not only its type (pickle.loads is the oracle)
+            if isinstance(v, np.ndarray):
+                assert out[k].dtype == v.dtype and out[k].tolist() == v.tolist(), (proto, k)
+            else:
+                assert out[k] == v, (proto, k)
     # numpy 2 writes numpy._core.*; those pickles must read here too.
     old = pickle.dumps(np.arange(4.0), protocol=2)
     assert b"numpy.core.multiarray" in old
