@@ -35,7 +35,7 @@ def test_demo_writes_every_listed_output(tmp_path, hand_model):
     lib = ObjectLibrary(root / "manifests" / "objects.jsonl")
     planned = [i for i in lib.ids() if grasp_path(root / "manifests" / "grasps", i).is_file()]
     assert planned and read_grasp_file(grasp_path(root / "manifests" / "grasps", planned[0]))["grasps"]
-    assert all(lib.mesh_path(i).is_file() and root / "assets" / "objects" in lib.mesh_path(i).parents
+    assert all(lib.mesh_path(i).is_file() and root.resolve() / "assets" / "objects" in lib.mesh_path(i).resolve().parents
                for i in lib.ids())
     assert sorted(p.name for p in (root / "assets" / "hand_model").iterdir()) == ["EMBEDDED_LEFT.pkl",
                                                                                    "EMBEDDED_RIGHT.pkl"]
