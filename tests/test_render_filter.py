@@ -119,3 +119,34 @@ def test_shard_reports_a_sample_that_gives_up(planned, tmp_path):  # noqa: F811
     failed = json.loads((out / "shards" / "shard_0000.failed.json").read_text())
     assert "all 2 attempts rejected (obj_pixels, obj_pixels" in json.dumps(failed)
     assert not (out / "shards" / "shard_0000.json").exists()
+
+
+def test_scene_rotation_is_uniform_and_the_hand_root_on_the_axis(planned, tmp_path):  # noqa: F811
+    """The sampler (no render): the scene's rotation is uniform over SO(3) -- its mean matrix is 0
+    (a rotation about fixed axes, or none, is not) and the hand root sits on the optical axis at
+    0.5-0.8 m, with the depth spread over that range."""
+    from obman_gen.seeding import derive_rng
+    from render.sample import SampleRenderer
+
+    cfg = _cfg(planned, tmp_path / "ds", n=1, extra=("render.body=false", "render.texture_size=32"))
+    r = SampleRenderer(cfg, "train")
+    try:
+        n = 100
+        Rs, zs = [], []
+        for k in range(n):
+            s = r.sampler.sample(derive_rng(0, "rotation-test", k), k)
+            T = np.asarray(s.obj_transform, np.float64)
+            R = T[:3, :3]
+            np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-6)
+            root = np.asarray(s.hand_keypoints[ROOT_KEYPOINT], np.float64)
+            assert np.abs(root[:2]).max() < 1e-6 and 0.5 <= -root[2] <= 0.8, root
+            Rs.append(R)
+            zs.append(-root[2])
+    finally:
+        r.close()
+    # Haar measure: every entry has mean 0 and variance 1/3, so the mean of n is 0 within ~5 sd.
+    assert np.abs(np.mean(Rs, axis=0)).max() < 5 * np.sqrt(1 / 3 / n), np.mean(Rs, axis=0)
+    # and the rotation angle's cosine has mean -1/2 (trace R = 1 + 2 cos angle has mean 0).
+    cos = (np.trace(np.asarray(Rs), axis1=1, axis2=2) - 1) / 2
+    assert abs(cos.mean() + 0.5) < 5 * cos.std() / np.sqrt(n)
+    assert min(zs) < 0.55 and max(zs) > 0.75  # the depth spans 0.5-0.8 m
