@@ -19,8 +19,14 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def body(hand_model):
-    return build_embedded_body(seed=0, hand=hand_model)
+def body():
+    """The shipped body (what every render uses), not a fresh build: the generator is deterministic
+    but not stable to the hand's last bits (built from the loaded hand, whose rest joints differ from
+    those of the freshly generated hand by < 3e-17 m, its vertices move by up to 24 mm and its faces
+    change; from the generated hand it reproduces the shipped file exactly)."""
+    from obman_gen.assets import embedded_body
+
+    return embedded_body()
 
 
 def _random_frames(n: int, seed: int = 0):
@@ -30,11 +36,13 @@ def _random_frames(n: int, seed: int = 0):
 
 
 # -- build ---------------------------------------------------------------------------------------
-def test_deterministic(body, hand_model):
-    again = build_embedded_body(seed=0, hand=hand_model)
+def test_deterministic(hand_model):
+    """The generator (`obman-gen hand --rebuild`) gives the same body twice from the same hand."""
+    a = build_embedded_body(seed=0, hand=hand_model)
+    b = build_embedded_body(seed=0, hand=hand_model)
     for key in ("v_template", "faces", "weights", "face_labels", "vt", "ft", "face_region", "face_mask",
                 "face_garment", "rest_joints"):
-        np.testing.assert_array_equal(getattr(body, key), getattr(again, key), err_msg=key)
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
 
 
 def test_mesh_closed_genus0(body):
