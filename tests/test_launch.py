@@ -12,19 +12,17 @@ from pathlib import Path
 
 import pytest
 
-from grasp_planner.planner import PlannerParams
-from grasp_planner.run import plan_manifest
 from obman_gen.config import load_config
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.launch import LaunchError, launch
 from obman_gen.objects.manifest import build_object_manifest
 from procs import worker_pids
+import tiny_pipeline
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
 TINY_PLANNER = ("grasps.n_chains=8", "grasps.n_steps=60", "grasps.simulate=false")
-TINY_RENDER = ("render.width=48", "render.height=48", "render.cycles_samples=1", "render.denoise=false",
-               "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.n_val=0", "render.n_test=0")
+TINY_RENDER = tiny_pipeline.TINY_RENDER + ("render.n_val=0", "render.n_test=0")
 
 
 def _manifest(root: Path, per_category: int, categories=("can", "bottle")) -> Path:
@@ -35,15 +33,9 @@ def _manifest(root: Path, per_category: int, categories=("can", "bottle")) -> Pa
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory, hand_model):
-    """Two train objects with planned grasps, for the render launches."""
-    root = tmp_path_factory.mktemp("launch")
-    man = _manifest(root, 3)
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 8, 60, 8
-    ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
-    plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=ids, params=p)
-    return root
+def planned(planned_objects):
+    """Two train objects with planned grasps, for the render launches (planned once per session)."""
+    return planned_objects
 
 
 def _sets(man: Path, out: Path, extra=()) -> list[str]:
@@ -99,6 +91,21 @@ def test_workers_are_recycled_after_n_tasks(tmp_path, engine):
             f.unlink()
         s = launch(cfg, "grasps", engine, jobs=1, recycle=0, progress=False)
         assert len({p for v in s.worker_pids.values() for p in v}) == 1, s.worker_pids
+
+
+def test_batch_puts_several_objects_in_one_task(tmp_path):
+    """--batch 2: two objects, one task, both planned (and a second launch skips the batch)."""
+    man = _manifest(tmp_path, 2, categories=("can",))
+    cfg = load_config(None, _sets(man, tmp_path / "ds", ("grasps.n_chains=2", "grasps.n_steps=5",
+                                                         "grasps.simulate=false")))
+    s = launch(cfg, "grasps", "local", jobs=1, batch=2, progress=False)
+    assert s.tasks == 1 and s.units_done == 2 and not s.failed_tasks, s
+    from grasp_planner.grasp_file import grasp_path
+    from obman_gen.objects.library import ObjectLibrary
+
+    assert all(grasp_path(man / "grasps", i).is_file() for i in ObjectLibrary(man / "objects.jsonl").ids())
+    again = launch(cfg, "grasps", "local", jobs=1, batch=2, progress=False)
+    assert again.tasks == 0 and again.skipped == 2
 
 
 def _launch_cmd(planned: Path, out: Path, engine: str, n_shards: int, shard_size: int) -> list[str]:
