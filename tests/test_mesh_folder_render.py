@@ -11,9 +11,9 @@ import trimesh
 
 pytest.importorskip("bpy")
 
-from grasp_planner.planner import PlannerParams  # noqa: E402
+from tiny_pipeline import render_cfg, tiny_planner  # noqa: E402
+
 from grasp_planner.run import plan_manifest  # noqa: E402
-from obman_gen.config import load_config  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
@@ -50,19 +50,15 @@ def test_textured_glb_folder_is_planned_and_rendered_with_its_texture(tmp_path, 
     rec = json.loads((man / "objects.jsonl").read_text().splitlines()[1])
     assert rec["id"] == "mesh/mine/cans/banded" and rec["category"] == "cans"
     np.testing.assert_allclose(sorted(rec["extents"]), [0.06, 0.06, 0.09], rtol=2e-2)  # real size kept
-    p = PlannerParams(simulate=False)
-    p.anneal.n_chains, p.anneal.n_steps, p.anneal.best_list = 12, 90, 8
-    summary = plan_manifest(man / "objects.jsonl", man / "grasps", 0, params=p)
+    summary = plan_manifest(man / "objects.jsonl", man / "grasps", 0, params=tiny_planner(12, 90))
     assert summary.planned == 1 and summary.kept >= 1, summary
 
     from render.shard import render_shard
 
     out = tmp_path / "ds"
-    cfg = load_config(None, [
-        f"paths.manifests_dir={json.dumps(str(man))}", f"paths.out_dir={json.dumps(str(out))}",
-        "render.n_train=2", "render.n_val=0", "render.n_test=0", "render.shard_size=2",
-        "render.width=64", "render.height=64", "render.cycles_samples=4", "render.denoise=false",
-        "render.min_hand_pixels=12", "render.min_obj_pixels=12", "render.body=false"])
+    # 64 px and 4 samples: enough object pixels to read the texture's two colours
+    cfg = render_cfg(man, out, 2, extra=("render.width=64", "render.height=64", "render.cycles_samples=4",
+                                         "render.body=false"))
     s = render_shard(cfg, 0, progress=False, in_process=True)
     assert s.rendered == 2 and not s.failed
     rep = verify_dataset(out, hand=hand_model)
