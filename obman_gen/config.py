@@ -129,6 +129,9 @@ class RenderConfig(_Section):
     min_hand_pixels: int = Field(100, ge=0)  # visibility filter (ObMan's thresholds)
     min_obj_pixels: int = Field(100, ge=0)
     min_obj_visibility: float = Field(0.4, ge=0, le=1)  # share of the object's O-pixels still visible in HO
+    # Reject attempts that clearly fail the filter from a rasterised label pass, before Cycles
+    # (the kept attempt is the same either way; render.prepass)
+    prepass: bool = True
     max_attempts: int = Field(50, ge=1)  # resampling attempts per sample index before the shard reports it
     recycle_every: int = Field(200, ge=0)  # a worker process renders this many samples, then is replaced (0 = never)
 

@@ -19,6 +19,7 @@ from obman_gen.scene import Camera
 from obman_gen.seeding import derive_rng, derive_seed
 from render.body_scene import BodyCoversCamera
 from render.filters import hand_pixels, visibility
+from render.prepass import clear_rejection, predict
 from render.sampling import GraspIndex, SceneSampler
 
 
@@ -61,32 +62,39 @@ class SampleRenderer:
 
     def render_index(self, index: int) -> dict[str, Any]:
         r, stage = self.cfg.render, f"render/{self.split}"
-        rejected: list[dict] = []
-        render_s = 0.0
+        rejected: list[dict] = []  # {"attempt", "reason", "by": "sampler" | "raster" | "cycles"}
+        render_s = prepass_s = 0.0
         for attempt in range(r.max_attempts):
             rng = derive_rng(self.cfg.seed, stage, index, attempt)
             seed = derive_seed(self.cfg.seed, stage, index, attempt)
             try:
                 s = self.sampler.sample(rng, seed)
             except BodyCoversCamera as exc:
-                rejected.append({"attempt": attempt, "reason": str(exc)})
+                rejected.append({"attempt": attempt, "reason": str(exc), "by": "sampler"})
                 continue
+            if r.prepass:  # clear failures never reach Cycles (render/prepass.py)
+                t0 = time.perf_counter()
+                reason = clear_rejection(predict(s.scene), r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
+                prepass_s += time.perf_counter() - t0
+                if reason:
+                    rejected.append({"attempt": attempt, "reason": reason, "by": "raster"})
+                    continue
             views = self.engine.render(s.scene, views=("HO",))
             render_s += views["HO"].render_seconds
             if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
-                rejected.append({"attempt": attempt, "reason": "hand_pixels"})
+                rejected.append({"attempt": attempt, "reason": "hand_pixels", "by": "cycles"})
                 continue
             views.update(self.engine.render(s.scene, views=("O",)))
             render_s += views["O"].render_seconds
             vis = visibility(views["HO"].labels, views["O"].labels)
             reason = vis.reject_reason(r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
             if reason:
-                rejected.append({"attempt": attempt, "reason": reason})
+                rejected.append({"attempt": attempt, "reason": reason, "by": "cycles"})
                 continue
             views.update(self.engine.render(s.scene, views=("H",)))
             render_s += views["H"].render_seconds
             self._write(index, attempt, seed, s, views, vis, rejected)
-            return {"attempt": attempt, "rejected": rejected, "render_seconds": render_s}
+            return {"attempt": attempt, "rejected": rejected, "render_seconds": render_s, "prepass_seconds": prepass_s}
         raise RejectedAll(f"sample {index}: all {r.max_attempts} attempts rejected "
                           f"({', '.join(x['reason'] for x in rejected[-5:])} ...)")
 

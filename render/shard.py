@@ -54,6 +54,11 @@ class ShardSummary:
     failed: list[int]
     seconds: float
     render_seconds: float
+    #: Rejected attempts by where they were decided: "sampler" (body at the camera), "raster" (the
+    #: pre-pass, no Cycles render), "cycles" (after one or two Cycles renders).
+    rejected_by: dict[str, int] = field(default_factory=dict)
+    #: Seconds spent in the rasterised pre-pass (inside ``seconds``, outside ``render_seconds``).
+    prepass_seconds: float = 0.0
     #: Records this run could not write (a full disk, say): the shard is not known complete.
     record_errors: list[str] = field(default_factory=list)
 
@@ -61,7 +66,8 @@ class ShardSummary:
         per = self.seconds / max(self.rendered, 1)
         share = self.seconds / self.render_seconds if self.render_seconds else float("nan")
         text = (f"shard {self.shard} ({self.split}): {self.samples} samples ({self.rendered} rendered, "
-                f"{self.resumed} already done, {len(self.failed)} failed), {self.rejected_attempts} rejected attempts; "
+                f"{self.resumed} already done, {len(self.failed)} failed), {self.rejected_attempts} rejected attempts "
+                f"({', '.join(f'{v} by {k}' for k, v in sorted(self.rejected_by.items())) or 'none'}); "
                 f"{per:.2f} s/sample, pipeline/render time {share:.2f}")
         return "; ".join([text, *self.record_errors])
 
@@ -212,7 +218,10 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
     render_s = sum(v.get("render_seconds", 0.0) for v in infos.values())
     summary = ShardSummary(shard=shard_id, split=shard.split, samples=shard.stop - shard.start, rendered=len(infos),
                            resumed=resumed, rejected_attempts=sum(len(v.get("rejected", [])) for v in infos.values()),
-                           failed=sorted(failed), seconds=seconds, render_seconds=render_s)
+                           failed=sorted(failed), seconds=seconds, render_seconds=render_s,
+                           rejected_by=dict(Counter(x.get("by", "cycles") for v in infos.values()
+                                                    for x in v.get("rejected", []))),
+                           prepass_seconds=sum(v.get("prepass_seconds", 0.0) for v in infos.values()))
     failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"
     if failed:
         first = min(failed)
@@ -245,7 +254,7 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
     from obman_gen.dataset.card import sha256_file
     from obman_gen.dataset.writer import read_meta
 
-    checksums, file_sums, reasons = {}, {}, Counter()
+    checksums, file_sums, reasons, by = {}, {}, Counter(), Counter()
     attempts = 0
     for i in shard.indices():
         paths = sample_paths(out, shard.split, i)
@@ -255,13 +264,16 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
         meta = read_meta(p)
         for r in meta.get("rejected_attempts", []):
             reasons[r["reason"]] += 1
+            by[r.get("by", "unrecorded")] += 1  # datasets from before the pre-pass did not say
         attempts += 1 + len(meta.get("rejected_attempts", []))
     rec = {
         "shard": shard.shard, "split": shard.split, "start": shard.start, "stop": shard.stop,
         "n_samples": shard.stop - shard.start, "n_attempts": attempts, "rejections": dict(reasons),
+        "rejections_by": dict(by),
         "plan_hash": plan_hash(plan), "base_seed": plan["base_seed"],
         "last_run": {"rendered": summary.rendered, "seconds": round(summary.seconds, 2),
-                     "render_seconds": round(summary.render_seconds, 2)},
+                     "render_seconds": round(summary.render_seconds, 2),
+                     "prepass_seconds": round(summary.prepass_seconds, 2)},
         "settings": settings,
         "meta_sha256": checksums,
         "file_sha256": file_sums,

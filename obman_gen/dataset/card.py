@@ -32,7 +32,7 @@ RESOLVED_CONFIG = "config.resolved.toml"
 HAND_DIR = "hand_model"
 BODY_DIR = "body_model"
 #: Render settings that change how a run executes, not what it renders (nor are they in the plan's hash).
-EXECUTION_ONLY = ("device", "threads", "recycle_every", "n_train", "n_val", "n_test", "shard_size")
+EXECUTION_ONLY = ("device", "threads", "recycle_every", "prepass", "n_train", "n_val", "n_test", "shard_size")
 
 
 class DatasetError(UserError, RuntimeError):

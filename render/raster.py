@@ -1,0 +1,140 @@
+"""A z-buffer rasteriser of a :class:`~obman_gen.scene.SceneDescription`'s label images (pure numpy).
+
+It predicts what Cycles' Material Index pass will show, at the label resolution, in a few tens
+of milliseconds, so the render loop can reject attempts that clearly fail the visibility filter
+before any path tracing (:mod:`render.prepass`). No bpy here.
+
+Conventions match :mod:`render.blender_scene`: Blender camera frame (metres, x right, y up,
+looking down -z), pinhole intrinsics of :class:`~obman_gen.scene.Camera`; pixel (i, j) covers
+image coordinates [j, j+1) x [i, i+1) and is sampled at its centre (j + 0.5, i + 0.5). Both faces
+of a triangle are drawn (Cycles renders back faces too). Cycles takes a pixel's label from its
+first sample, jittered inside the 1.5-px pixel filter, so the two disagree only along silhouettes.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from obman_gen.scene import HIDDEN_IN_VIEW, Camera, MeshSpec, SceneDescription
+
+NEAR = 0.01  # m, the engine camera's clip_start
+_CHUNK = 1 << 18  # candidate pixels per vectorised batch (bounds the temporary arrays)
+
+
+def rasterize(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray], face_labels: Sequence[np.ndarray],
+              camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Label and depth images of triangle meshes seen by ``camera``.
+
+    Args:
+        vertices: per mesh (V,3) camera-frame vertices (m).
+        faces: per mesh (F,3) vertex indices.
+        face_labels: per mesh (F,) label of each face (uint8 range).
+        camera: the intrinsics and image size.
+    Returns:
+        labels (H,W) uint8 (0 where nothing is hit) and depth (H,W) float32 planar camera-z
+        distance (m, positive; np.inf where nothing is hit).
+    """
+    w, h = int(camera.width), int(camera.height)
+    us, vs, zs, labs = [], [], [], []
+    for vert, f, lab in zip(vertices, faces, face_labels):
+        vert, f = np.asarray(vert, np.float64), np.asarray(f, np.int64)
+        if not len(f):
+            continue
+        z = -vert[:, 2]  # positive distance in front of the camera
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = camera.focal * vert[:, 0] / z + camera.cx  # pixel coordinates of the vertices
+            v = -camera.focal * vert[:, 1] / z + camera.cy
+        # Cull before any per-triangle work: behind the near plane (a body that reaches it is
+        # rejected before, see covers_camera) or with no pixel centre in its box.
+        uf, vf, zf = u[f], v[f], z[f]
+        keep = ((zf > NEAR).all(1) & (uf.max(1) >= 0.5) & (uf.min(1) <= w - 0.5)
+                & (vf.max(1) >= 0.5) & (vf.min(1) <= h - 0.5))
+        us.append(uf[keep])
+        vs.append(vf[keep])
+        zs.append(zf[keep])
+        labs.append(np.broadcast_to(np.asarray(lab, np.int64), (len(f),))[keep])
+    if not us or not sum(len(x) for x in us):
+        return np.zeros((h, w), np.uint8), np.full((h, w), np.inf, np.float32)
+    u, v, z, lab = (np.concatenate(x) for x in (us, vs, zs, labs))  # (T,3) corners; (T,) labels
+    # Pixels whose centres lie in the triangle's bounding box.
+    j0 = np.clip(np.ceil(u.min(1) - 0.5), 0, w).astype(np.int64)
+    j1 = np.clip(np.floor(u.max(1) - 0.5), -1, w - 1).astype(np.int64)
+    i0 = np.clip(np.ceil(v.min(1) - 0.5), 0, h).astype(np.int64)
+    i1 = np.clip(np.floor(v.max(1) - 0.5), -1, h - 1).astype(np.int64)
+    area2 = (u[:, 1] - u[:, 0]) * (v[:, 2] - v[:, 0]) - (u[:, 2] - u[:, 0]) * (v[:, 1] - v[:, 0])
+    ok = (j1 >= j0) & (i1 >= i0) & (np.abs(area2) > 1e-12)
+    u, v, z, lab, j0, j1, i0, i1, area2 = (x[ok] for x in (u, v, z, lab, j0, j1, i0, i1, area2))
+    # Edge functions and 1/z as affine functions of the pixel centre (x, y) relative to the box corner:
+    # b_k = A_k x + B_k y + C_k (barycentric weight of corner k), 1/z = sum_k b_k / z_k.
+    x0, y0 = j0 + 0.5, i0 + 0.5
+    coef = np.empty((len(u), 3, 3))
+    for k in range(3):
+        m, n = (k + 1) % 3, (k + 2) % 3
+        coef[:, k, 0] = (v[:, m] - v[:, n])
+        coef[:, k, 1] = (u[:, n] - u[:, m])
+        coef[:, k, 2] = (u[:, m] - x0) * (v[:, n] - y0) - (u[:, n] - x0) * (v[:, m] - y0)
+    coef /= area2[:, None, None]
+    inv_z = np.einsum("tkc,tk->tc", coef, 1.0 / z)  # (T,3) the same form for 1/z
+    # The z-buffer holds, per pixel, min over fragments of (depth bits << 8 | label): the nearest
+    # fragment's depth and label in one np.minimum.at (positive float32s order as their bits).
+    zbuf = np.full(h * w, np.iinfo(np.int64).max, np.int64)
+    # Triangles grouped by their box's width and height, each rounded up to a step of about 1.4x:
+    # each group is one dense (T, BH, BW) broadcast, no per-pixel gathers.
+    bw, bh = _step(j1 - j0 + 1), _step(i1 - i0 + 1)
+    gkey = bh * (4 * max(w, h)) + bw
+    cf32 = coef.astype(np.float32)
+    order = np.argsort(gkey, kind="stable")
+    starts = np.flatnonzero(np.r_[True, gkey[order][1:] != gkey[order][:-1]])
+    for s0, s1 in zip(starts, np.r_[starts[1:], len(order)]):
+        BH, BW = divmod(int(gkey[order[s0]]), 4 * max(w, h))
+        sel = order[s0:s1]
+        X = np.arange(BW, dtype=np.float32)[None, None, :]
+        Y = np.arange(BH, dtype=np.float32)[None, :, None]
+        for c in range(0, len(sel), max(1, _CHUNK // (BW * BH))):
+            tt = sel[c:c + _CHUNK // (BW * BH) or 1]
+            cf = cf32[tt][:, :, :, None, None]  # (T,3,3,1,1)
+            b0 = cf[:, 0, 0] * X + cf[:, 0, 1] * Y + cf[:, 0, 2]
+            b1 = cf[:, 1, 0] * X + cf[:, 1, 1] * Y + cf[:, 1, 2]
+            inside = (b0 >= 0) & (b1 >= 0) & (b0 + b1 <= 1)  # b2 = 1 - b0 - b1 >= 0
+            q, dy, dx = np.nonzero(inside)
+            tq = tt[q]
+            ii, jj = i0[tq] + dy, j0[tq] + dx
+            on = (ii < h) & (jj < w)  # boxes clipped at the image's far edges
+            tq, ii, jj, dx, dy = tq[on], ii[on], jj[on], dx[on], dy[on]
+            iz = inv_z[tq, 0] * dx + inv_z[tq, 1] * dy + inv_z[tq, 2]
+            d = (1.0 / iz).astype(np.float32)
+            key = (d.view(np.int32).astype(np.int64) << 8) | lab[tq]
+            np.minimum.at(zbuf, ii * w + jj, key)
+    hit = zbuf != np.iinfo(np.int64).max
+    labels = np.where(hit, zbuf & 0xFF, 0).astype(np.uint8)
+    depth = np.where(hit, (zbuf >> 8).astype(np.int32).view(np.float32), np.float32(np.inf))
+    return labels.reshape(h, w), depth.reshape(h, w)
+
+
+_STEPS = np.unique(np.rint(1.41 ** np.arange(40)).astype(np.int64))
+
+
+def _step(n: np.ndarray) -> np.ndarray:
+    """Each size rounded up to the next of 1, 2, 3, 4, 6, 8, 11, 16, ... (steps of ~1.4x)."""
+    return _STEPS[np.searchsorted(_STEPS, n)]
+
+
+def mesh_face_labels(spec: MeshSpec) -> np.ndarray:
+    """(F,) segmentation label of each face of ``spec`` (its material's label)."""
+    return spec.face_labels()
+
+
+def render_labels(scene: SceneDescription, view: str = "HO") -> tuple[np.ndarray, np.ndarray]:
+    """The (labels, depth) images Cycles' Material Index and Depth passes would show for ``view``
+    ('HO', 'H', 'O'; the engine's roles hidden per view), see :func:`rasterize`."""
+    hidden = HIDDEN_IN_VIEW[view]
+    shown = [m for m in scene.meshes if m.role not in hidden]
+    return rasterize([m.vertices for m in shown], [m.faces for m in shown], [mesh_face_labels(m) for m in shown],
+                     scene.camera)
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (1.0 when both are empty)."""
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else 1.0
