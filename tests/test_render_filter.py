@@ -53,7 +53,7 @@ def test_default_thresholds_filter_and_resample(planned, tmp_path):  # noqa: F81
     assert cfg.render.min_obj_visibility == 0.4  # the default, scale-free
     r, calls = _spied(cfg)
     try:
-        n_resampled = 0
+        n_resampled = n_raster = 0
         for i in range(4):
             calls.clear()
             info = r.render_index(i)
@@ -65,11 +65,14 @@ def test_default_thresholds_filter_and_resample(planned, tmp_path):  # noqa: F81
             n_resampled += bool(rej)
             # Early hand check: an attempt rejected for its hand rendered HO alone; one rejected by
             # the object checks rendered HO and O; the kept one HO, O, H. (A body covering the camera
-            # is rejected before any render.)
+            # is rejected before any render, and so is one the rasterised pre-pass rejects.)
             want = []
             for x in rej:
-                want += {"hand_pixels": [("HO",)], "obj_pixels": [("HO",), ("O",)],
-                         "obj_occluded": [("HO",), ("O",)]}.get(x["reason"], [])
+                assert x["by"] in ("sampler", "raster", "cycles")
+                if x["by"] == "cycles":
+                    want += {"hand_pixels": [("HO",)], "obj_pixels": [("HO",), ("O",)],
+                             "obj_occluded": [("HO",), ("O",)]}[x["reason"]]
+                n_raster += x["by"] == "raster"
             assert calls == want + [("HO",), ("O",), ("H",)], (rej, calls)
             # The kept sample passes the thresholds, counted from its own segmentation file.
             segm = cv2.imread(str(sample_paths(out, "train", i)["segm"]))
@@ -85,24 +88,58 @@ def test_default_thresholds_filter_and_resample(planned, tmp_path):  # noqa: F81
             np.testing.assert_allclose(meta["coords_2d"][ROOT_KEYPOINT], [SIZE / 2, SIZE / 2], atol=1e-3)
             assert meta.get("body_pose") is not None  # the body was rendered
         assert n_resampled >= 1, "no sample was resampled: the loop's rejection path went untested"
+        assert n_raster >= 1, "the pre-pass rejected nothing: its path went untested"
     finally:
         r.close()
 
 
-def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path):  # noqa: F811
+@pytest.mark.parametrize("prepass", [False, True])
+def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path, prepass):  # noqa: F811
     from render.sample import RejectedAll
 
     out = tmp_path / "ds"
     cfg = _size_cfg(planned, out, extra=(f"render.min_hand_pixels={SIZE * SIZE + 1}", "render.max_attempts=3",
-                                         "render.body=false"))  # no body: every attempt reaches the renderer
-    r, calls = _spied(cfg)
+                                         "render.body=false", f"render.prepass={str(prepass).lower()}"))
+    r, calls = _spied(cfg)  # no body: every attempt reaches the pre-pass or the renderer
     try:
         with pytest.raises(RejectedAll, match="all 3 attempts rejected"):
             r.render_index(0)
     finally:
         r.close()
-    assert calls == [("HO",)] * 3, calls  # one HO render per attempt, never O or H: the early check
+    # Without the pre-pass, one HO render per attempt, never O or H (the early check); with it,
+    # no render at all: more hand pixels than the image has is a clear failure.
+    assert calls == ([] if prepass else [("HO",)] * 3), calls
     assert not sample_paths(out, "train", 0)["meta"].exists()
+
+
+def test_prepass_keeps_the_same_attempts_and_files(planned, tmp_path):  # noqa: F811
+    """The same seed gives the same dataset with the pre-pass on and off: kept attempts, rejection
+    reasons, meta and label files; only where each rejection was decided differs."""
+    from render.shard import render_shard
+
+    runs = {}
+    for prepass in (False, True):
+        out = tmp_path / f"ds_{prepass}"
+        s = render_shard(_size_cfg(planned, out, extra=(f"render.prepass={str(prepass).lower()}",)), 0,
+                         progress=False, in_process=True)
+        assert s.rendered == 4 and not s.failed
+        runs[prepass] = (out, s)
+    (off, s_off), (on, s_on) = runs[False], runs[True]
+    assert "raster" not in s_off.rejected_by and s_on.rejected_by.get("raster", 0) >= 1, (s_off, s_on)
+    assert s_on.rejected_attempts == s_off.rejected_attempts
+    for i in range(4):
+        a, b = read_meta(sample_paths(off, "train", i)["meta"]), read_meta(sample_paths(on, "train", i)["meta"])
+        ra, rb = a.pop("rejected_attempts"), b.pop("rejected_attempts")
+        assert [(x["attempt"], x["reason"]) for x in ra] == [(x["attempt"], x["reason"]) for x in rb]
+        assert a.keys() == b.keys() and a["attempt"] == b["attempt"] and a["seed"] == b["seed"]
+        for k in a:
+            assert np.array_equal(np.asarray(a[k]), np.asarray(b[k])), (i, k)
+        for key in ("segm", "depth"):
+            assert sample_paths(off, "train", i)[key].read_bytes() == sample_paths(on, "train", i)[key].read_bytes()
+    import json
+
+    rec = json.loads((on / "shards" / "shard_0000.json").read_text())
+    assert rec["rejections_by"].get("raster", 0) == s_on.rejected_by["raster"]
 
 
 def test_shard_reports_a_sample_that_gives_up(planned, tmp_path):  # noqa: F811
