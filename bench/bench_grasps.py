@@ -22,6 +22,14 @@ from obman_gen.objects.categories import DEFAULT_CATEGORIES
 from obman_gen.objects.manifest import build_object_manifest
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process and its waited-for children (planning workers)."""
+    import resource
+
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
 def default_params():
     """The planner parameters ``obman-gen grasps`` uses with the default configuration."""
     from grasp_planner.planner import planner_params
@@ -42,9 +50,9 @@ def measure(per_category: int = 5, categories=DEFAULT_CATEGORIES, root: str | os
         man = root / "manifests"
         build_object_manifest(out_dir=man, mesh_dir=root / "meshes", base_seed=0, per_category=per_category,
                               categories=tuple(categories), split_fractions=(1.0, 0.0, 0.0), verbose=False)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_seconds()
         plan_manifest(man / "objects.jsonl", man / "grasps", base_seed=0, jobs=jobs, params=params)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, _cpu_seconds() - c0
         docs = [read_grasp_file(p) for p in sorted((man / "grasps").rglob("*.json"))]
     docs = [d for d in docs if "grasps" in d]
     pens = [g["penetration_mm"] for d in docs for g in d["grasps"]]
@@ -54,7 +62,7 @@ def measure(per_category: int = 5, categories=DEFAULT_CATEGORIES, root: str | os
     for d in docs:
         by_cat[d["object_cat"]] = by_cat.get(d["object_cat"], 0) + len(d["grasps"])
     return {
-        "objects": len(docs), "wall_s": wall, "jobs": jobs,
+        "objects": len(docs), "wall_s": wall, "cpu_s": cpu, "jobs": jobs,
         "n_chains": params.anneal.n_chains, "n_steps": params.anneal.n_steps, "simulate": params.simulate,
         "ok2": sum(len([g for g in d["grasps"] if g["epsilon"] > 0]) >= 2 for d in docs),
         "kept": len(pens), "pen_max_mm": max(pens, default=0.0), "pen_median_mm": float(np.median(pens)) if pens else 0.0,
@@ -69,7 +77,7 @@ def measure(per_category: int = 5, categories=DEFAULT_CATEGORIES, root: str | os
 def main() -> None:
     r = measure(per_category=int(os.environ.get("BENCH_GRASP_PER_CATEGORY", "5")))
     n, ok2, t = r["objects"], r["ok2"], r["s_per_object"]
-    print(f"objects planned: {n}; wall {r['wall_s']:.0f} s")
+    print(f"objects planned: {n}; wall {r['wall_s']:.0f} s, {r['cpu_s'] / max(n, 1):.1f} CPU-s/object")
     print(f"objects with 2 kept grasps with epsilon > 0: {ok2}/{n} ({100 * ok2 / max(n, 1):.0f}%)  [target >= 95%]")
     print(f"kept grasps: {r['kept']}; max penetration {r['pen_max_mm']:.2f} mm, median {r['pen_median_mm']:.2f} mm  "
           f"[target <= 2 mm]")

@@ -141,6 +141,10 @@ def main(argv=None) -> int:
     ap.add_argument("--scale-shards", type=int, default=_env_int("BENCH_SCALE_SHARDS", 4))
     ap.add_argument("--scale-shard-size", type=int, default=_env_int("BENCH_SCALE_SHARD_SIZE", 4))
     ap.add_argument("--scale-size", type=int, default=256, help="image side of the scaling plan")
+    ap.add_argument("--cost-samples", type=int, default=_env_int("BENCH_COST_SAMPLES", 8),
+                    help="samples per render shard for the CPU-s figures, at 1 and at 2 Cycles threads (default 8)")
+    ap.add_argument("--cluster-cores", type=int, default=_env_int("BENCH_COST_CORES", 400),
+                    help="cores of the cluster the ObMan-scale estimate is for (default 400)")
     ap.add_argument("--loader-samples", type=int, default=_env_int("BENCH_LOADER_SAMPLES", 64))
     ap.add_argument("--loader-epochs", type=int, default=_env_int("BENCH_LOADER_EPOCHS", 3))
     ap.add_argument("--verbose", action="store_true", help="show the stages' own output instead of logging it")
@@ -162,6 +166,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         run = Runner(tmp / "bench.log", args.verbose)
         with _captured(run.log, not args.verbose):  # pybullet announces itself on import
+            import bench_cost
             import bench_grasps
             import bench_hand
             import bench_launch
@@ -226,6 +231,36 @@ def main(argv=None) -> int:
             run.row(f"render worker peak RSS, {key.replace('_', ' ')}", _fmt(r[key]["worker_peak_rss_mb"], 0), "MB",
                     f"VmHWM of the render_shard worker (polled 4/s), {r[key]['samples']} samples at {r['size']}²")
 
+        # -- cost figures: CPU-s per unit, peak RSS per worker, an ObMan-scale run on a cluster
+        c = run.stage("cost", f"CPU cost, {args.cost_samples}-sample shards at 1 and 2 Cycles threads (bench_cost)",
+                      lambda: bench_cost.measure(man, grasps=g, n_samples=args.cost_samples, threads=(1, 2),
+                                                 cores=args.cluster_cores, root=tmp / "cost"))
+        run.row("grasp planning CPU", _fmt(c["grasps"]["cpu_s_per_object"], 1), "CPU-s/object",
+                f"getrusage (self + children) over the grasp planning above, {c['grasps']['objects']} objects")
+        for t, x in sorted(c["render"].items()):
+            run.row(f"render CPU, {t} Cycles thread{'s' if t > 1 else ''}", _fmt(x["cpu_s_per_sample"]), "CPU-s/sample",
+                    f"worker process_time inside samples, {x['rendered']}/{x['samples']} samples at 256², body on, "
+                    f"worker start excluded; {x['wall_s_per_sample']:.2f} s/sample wall, "
+                    f"{x['cycles_s_per_sample']:.2f} in Cycles, pre-pass {1e3 * x['prepass_s_per_sample']:.0f} ms")
+            run.row(f"render steady-state pipeline/render-call time, {t} thread{'s' if t > 1 else ''}",
+                    _fmt(x["steady_over_render"]), "ratio", "wall inside samples over wall inside Cycles' render calls")
+            run.row(f"render worker start, {t} thread{'s' if t > 1 else ''}", _fmt(x["start_wall_s"]), "s",
+                    f"spawn to SampleRenderer ready; {x['start_cpu_s']:.1f} CPU-s")
+            run.row(f"render worker peak RSS, {t} thread{'s' if t > 1 else ''}", _fmt(x["worker_peak_rss_mb"], 0), "MB",
+                    "VmHWM of the worker (polled 4/s)")
+            by = x["rejected_by"]
+            run.row(f"render rejected attempts by stage, {t} thread{'s' if t > 1 else ''}",
+                    ", ".join(f"{k} {v}" for k, v in sorted(by.items())) or "none", "attempts",
+                    "sampler: body at the camera; raster: the pre-pass, no Cycles; cycles: after Cycles renders")
+        e = c["estimate"]
+        run.row("ObMan-scale run, CPU", _fmt(e.core_h, 0), "core-hours",
+                f"153K samples + 2,772 objects; grasps {e.grasp_core_h:,.0f}, render {e.render_core_h:,.0f} "
+                f"(assumptions below the table)")
+        run.row(f"ObMan-scale run on {c['cores']} cores", _fmt(e.wall_h, 1), "h wall",
+                f"grasps {e.grasp_wall_h:.1f} h + render {e.render_wall_h:.1f} h, {e.workers} workers x "
+                f"{e.render_threads} thread(s), {e.memory_gb:.0f} GB resident")
+        cost_lines = c["lines"]
+
         # -- loader
         lo = run.stage("loader", "dataset loader (bench_loader)",
                        lambda: bench_loader.measure(args.loader_samples, args.loader_epochs, list(LOADER_CONFIGS),
@@ -259,6 +294,9 @@ def main(argv=None) -> int:
           f"max {max(loads.samples):.2f}; at the end {load1[0]:.2f}. Other jobs may share the machine.")
     print()
     print(run.table())
+    print()
+    print("Cost model (bench_cost):")
+    print("\n".join(f"- {line}" for line in cost_lines))
     print()
     print(f"Total wall time: {total:.0f} s ("
           + ", ".join(f"{k} {v:.0f} s" for k, v in run.stage_seconds.items()) + ")")

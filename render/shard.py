@@ -59,6 +59,12 @@ class ShardSummary:
     rejected_by: dict[str, int] = field(default_factory=dict)
     #: Seconds spent in the rasterised pre-pass (inside ``seconds``, outside ``render_seconds``).
     prepass_seconds: float = 0.0
+    #: CPU seconds of the renderer's process (all threads) inside its samples (worker starts excluded).
+    cpu_seconds: float = 0.0
+    #: Wall seconds inside the samples (steady state: worker starts and the shard's set-up excluded).
+    sample_seconds: float = 0.0
+    #: (wall, CPU) seconds of each spawned worker's start, to its renderer being ready (none in process).
+    worker_starts: list[tuple[float, float]] = field(default_factory=list)
     #: Records this run could not write (a full disk, say): the shard is not known complete.
     record_errors: list[str] = field(default_factory=list)
 
@@ -102,11 +108,12 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
 
         _apply(cfg, cfg_dict, "worker")
         renderer = SampleRenderer(cfg, shard["split"])
+        queue.put(("ready", -1, {"cpu_seconds": time.process_time()}))
         for i in indices:
             if parent_pid is not None:
                 exit_if_orphaned(parent_pid)  # where prctl is missing: stop at the next sample
             try:
-                info = renderer.render_index(i)
+                info = _timed_render(renderer, i)
                 queue.put(("ok", i, info))
             except Exception as exc:  # one bad sample is reported, the worker goes on
                 queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"))
@@ -114,6 +121,15 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
     except Exception as exc:
         queue.put(("fatal", -1, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"))
     queue.put(("exit", -1, None))
+
+
+def _timed_render(renderer, i: int) -> dict:
+    """``renderer.render_index(i)``'s info plus the CPU seconds of this process (every thread, Cycles'
+    included) and the wall seconds it took."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    info = renderer.render_index(i)
+    info["cpu_seconds"], info["sample_seconds"] = time.process_time() - c0, time.perf_counter() - t0
+    return info
 
 
 def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: bool = False,
@@ -156,6 +172,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
     t0 = time.perf_counter()
     infos: dict[int, dict] = {}
     failed: dict[int, str] = {}
+    starts: list[tuple[float, float]] = []  # (wall, CPU) seconds of each worker's start
     bar = tqdm(total=len(todo), desc=f"shard {shard_id} ({shard.split})", unit="sample", disable=not progress or None)
     if in_process or renderer is not None:
         from render.sample import SampleRenderer
@@ -164,7 +181,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
         renderer = SampleRenderer(cfg, shard.split) if own else renderer
         for i in todo:
             try:
-                infos[i] = renderer.render_index(i)
+                infos[i] = _timed_render(renderer, i)
             except Exception as exc:
                 failed[i] = f"{type(exc).__name__}: {exc}"
             bar.update(1)
@@ -182,6 +199,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
             queue = ctx.Queue()
             proc = ctx.Process(target=_worker, args=(cfg.to_dict(), shard.__dict__, batch, queue, os.getpid()),
                                daemon=True)
+            t_spawn = time.perf_counter()
             proc.start()
             seen: set[int] = set()
             while True:
@@ -193,6 +211,9 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                     continue
                 if kind == "exit":
                     break
+                if kind == "ready":  # the worker's start: spawn, imports, SampleRenderer
+                    starts.append((time.perf_counter() - t_spawn, payload["cpu_seconds"]))
+                    continue
                 if kind == "fatal":
                     proc.join()
                     raise ShardError(f"shard {shard_id}: the render worker could not start: {payload}")
@@ -221,7 +242,10 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                            failed=sorted(failed), seconds=seconds, render_seconds=render_s,
                            rejected_by=dict(Counter(x.get("by", "cycles") for v in infos.values()
                                                     for x in v.get("rejected", []))),
-                           prepass_seconds=sum(v.get("prepass_seconds", 0.0) for v in infos.values()))
+                           prepass_seconds=sum(v.get("prepass_seconds", 0.0) for v in infos.values()),
+                           cpu_seconds=sum(v.get("cpu_seconds", 0.0) for v in infos.values()),
+                           sample_seconds=sum(v.get("sample_seconds", 0.0) for v in infos.values()),
+                           worker_starts=starts)
     failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"
     if failed:
         first = min(failed)
