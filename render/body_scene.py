@@ -58,6 +58,9 @@ class BodyPlacer:
 
             self.mocap = MocapPoses([mocap])
         self.texture_size = texture_size
+        from render.texture_pool import LRU
+
+        self._fabrics = LRU(3 * 64)  # every procedural fabric key (3 garments x 64), ~0.2 MB each at 256²
         # One material per (part label, garment) so labels stay exact and garments differ.
         pairs = sorted(set(zip(self.body.face_labels.tolist(), self.body.face_garment.tolist())))
         self.pairs = pairs
@@ -108,7 +111,9 @@ class BodyPlacer:
                 tex, tex_ids[g] = self.textures.load(item), f"folder:{item}"
             else:
                 key = f"{g}/{int(rng.integers(64))}"
-                tex, tex_ids[g] = body_texture(derive_rng(0, "clothing", key), self.texture_size), f"procedural:{key}"
+                # a fabric depends on its key alone: painted once per worker (~50 ms each)
+                tex = self._fabrics.get(key, lambda: body_texture(derive_rng(0, "clothing", key), self.texture_size))
+                tex_ids[g] = f"procedural:{key}"
             garments[g] = (tex, rng.uniform(0.3, 0.8))
         # One cloth roughness for every garment: a face's BSDF follows its (per-face) garment while the
         # colour follows the smooth atlas, so differing roughnesses would show the old saw-tooth in the sheen.

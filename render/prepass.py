@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from obman_gen.scene import SceneDescription
 from render.filters import Visibility, visibility
-from render.raster import render_labels
+from render.raster import render_views, screen_box
 
 
 @dataclass(frozen=True)
@@ -31,8 +31,15 @@ class Margin:
 
 
 def predict(scene: SceneDescription) -> Visibility:
-    """The visibility counts of ``scene`` from its rasterised HO and O label images."""
-    return visibility(render_labels(scene, "HO")[0], render_labels(scene, "O")[0])
+    """The visibility counts of ``scene`` from its rasterised HO and O label images.
+
+    Every count is of hand or object pixels, so only the pixels the hand and object span are drawn:
+    most of the body's triangles fall outside them and cost nothing."""
+    box = screen_box([m for m in scene.meshes if m.role != "body"], scene.camera)
+    if box is None or box[1] < box[0] or box[3] < box[2]:  # nothing of the hand or object in the image
+        return Visibility(0, 0, 0, 0.0)
+    v = render_views(scene, ("HO", "O"), window=box)
+    return visibility(v["HO"][0], v["O"][0])
 
 
 def clear_rejection(vis: Visibility, min_hand: int, min_obj: int, min_ratio: float,

@@ -23,7 +23,8 @@ _CHUNK = 1 << 18  # candidate pixels per vectorised batch (bounds the temporary 
 
 
 def rasterize(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray], face_labels: Sequence[np.ndarray],
-              camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+              camera: Camera, layers: Sequence[Sequence[bool]] | None = None,
+              window: tuple[int, int, int, int] | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Label and depth images of triangle meshes seen by ``camera``.
 
     Args:
@@ -31,13 +32,20 @@ def rasterize(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray], face_
         faces: per mesh (F,3) vertex indices.
         face_labels: per mesh (F,) label of each face (uint8 range).
         camera: the intrinsics and image size.
+        layers: images to make from the same fragments, each a per-mesh "shown" flag (default: one
+            image of every mesh).
+        window: (row0, row1, col0, col1), inclusive: only these pixels are drawn (the rest stay
+            empty), and triangles outside them cost nothing. Default: the whole image.
     Returns:
-        labels (H,W) uint8 (0 where nothing is hit) and depth (H,W) float32 planar camera-z
-        distance (m, positive; np.inf where nothing is hit).
+        per layer, labels (H,W) uint8 (0 where nothing is hit) and depth (H,W) float32 planar
+        camera-z distance (m, positive; np.inf where nothing is hit).
     """
+    layers = [[True] * len(vertices)] if layers is None else [list(x) for x in layers]
     w, h = int(camera.width), int(camera.height)
-    us, vs, zs, labs = [], [], [], []
-    for vert, f, lab in zip(vertices, faces, face_labels):
+    r0, r1, c0, c1 = (0, h - 1, 0, w - 1) if window is None else (max(0, int(window[0])), min(h - 1, int(window[1])),
+                                                                max(0, int(window[2])), min(w - 1, int(window[3])))
+    us, vs, zs, labs, mids = [], [], [], [], []
+    for mi, (vert, f, lab) in enumerate(zip(vertices, faces, face_labels)):
         vert, f = np.asarray(vert, np.float64), np.asarray(f, np.int64)
         if not len(f):
             continue
@@ -46,25 +54,31 @@ def rasterize(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray], face_
             u = camera.focal * vert[:, 0] / z + camera.cx  # pixel coordinates of the vertices
             v = -camera.focal * vert[:, 1] / z + camera.cy
         # Cull before any per-triangle work: behind the near plane (a body that reaches it is
-        # rejected before, see covers_camera) or with no pixel centre in its box.
-        uf, vf, zf = u[f], v[f], z[f]
-        keep = ((zf > NEAR).all(1) & (uf.max(1) >= 0.5) & (uf.min(1) <= w - 0.5)
-                & (vf.max(1) >= 0.5) & (vf.min(1) <= h - 0.5))
-        us.append(uf[keep])
-        vs.append(vf[keep])
-        zs.append(zf[keep])
+        # rejected before, see covers_camera) or with every corner beyond one edge of the window
+        # (Cohen-Sutherland outcodes: a bit per side, per vertex).
+        code = ((z <= NEAR) * 16 | (u < c0 + 0.5) * 1 | (u > c1 + 0.5) * 2 | (v < r0 + 0.5) * 4
+                | (v > r1 + 0.5) * 8).astype(np.uint8)
+        cf = code[f]
+        keep = ((cf[:, 0] & cf[:, 1] & cf[:, 2]) == 0) & ((cf[:, 0] | cf[:, 1] | cf[:, 2]) & 16 == 0)
         labs.append(np.broadcast_to(np.asarray(lab, np.int64), (len(f),))[keep])
+        f = f[keep]
+        uf, vf, zf = u[f], v[f], z[f]
+        us.append(uf)
+        vs.append(vf)
+        zs.append(zf)
+        mids.append(np.full(len(f), mi))
     if not us or not sum(len(x) for x in us):
-        return np.zeros((h, w), np.uint8), np.full((h, w), np.inf, np.float32)
-    u, v, z, lab = (np.concatenate(x) for x in (us, vs, zs, labs))  # (T,3) corners; (T,) labels
+        return [(np.zeros((h, w), np.uint8), np.full((h, w), np.inf, np.float32)) for _ in layers]
+    u, v, z, lab, mid = (np.concatenate(x) for x in (us, vs, zs, labs, mids))  # (T,3) corners; (T,) labels, meshes
     # Pixels whose centres lie in the triangle's bounding box.
-    j0 = np.clip(np.ceil(u.min(1) - 0.5), 0, w).astype(np.int64)
-    j1 = np.clip(np.floor(u.max(1) - 0.5), -1, w - 1).astype(np.int64)
-    i0 = np.clip(np.ceil(v.min(1) - 0.5), 0, h).astype(np.int64)
-    i1 = np.clip(np.floor(v.max(1) - 0.5), -1, h - 1).astype(np.int64)
+    j0 = np.clip(np.ceil(u.min(1) - 0.5), c0, c1 + 1).astype(np.int64)
+    j1 = np.clip(np.floor(u.max(1) - 0.5), c0 - 1, c1).astype(np.int64)
+    i0 = np.clip(np.ceil(v.min(1) - 0.5), r0, r1 + 1).astype(np.int64)
+    i1 = np.clip(np.floor(v.max(1) - 0.5), r0 - 1, r1).astype(np.int64)
     area2 = (u[:, 1] - u[:, 0]) * (v[:, 2] - v[:, 0]) - (u[:, 2] - u[:, 0]) * (v[:, 1] - v[:, 0])
     ok = (j1 >= j0) & (i1 >= i0) & (np.abs(area2) > 1e-12)
-    u, v, z, lab, j0, j1, i0, i1, area2 = (x[ok] for x in (u, v, z, lab, j0, j1, i0, i1, area2))
+    u, v, z, lab, mid, j0, j1, i0, i1, area2 = (x[ok] for x in (u, v, z, lab, mid, j0, j1, i0, i1, area2))
+    shown = np.array(layers, bool)[:, mid]  # (L,T) is triangle t drawn in layer l
     # Edge functions and 1/z as affine functions of the pixel centre (x, y) relative to the box corner:
     # b_k = A_k x + B_k y + C_k (barycentric weight of corner k), 1/z = sum_k b_k / z_k.
     x0, y0 = j0 + 0.5, i0 + 0.5
@@ -78,7 +92,8 @@ def rasterize(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray], face_
     inv_z = np.einsum("tkc,tk->tc", coef, 1.0 / z)  # (T,3) the same form for 1/z
     # The z-buffer holds, per pixel, min over fragments of (depth bits << 8 | label): the nearest
     # fragment's depth and label in one np.minimum.at (positive float32s order as their bits).
-    zbuf = np.full(h * w, np.iinfo(np.int64).max, np.int64)
+    empty = np.iinfo(np.int64).max
+    zbufs = [np.full(h * w, empty, np.int64) for _ in layers]
     # Triangles grouped by their box's width and height, each rounded up to a step of about 1.4x:
     # each group is one dense (T, BH, BW) broadcast, no per-pixel gathers.
     bw, bh = _step(j1 - j0 + 1), _step(i1 - i0 + 1)
@@ -100,16 +115,25 @@ def rasterize(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray], face_
             q, dy, dx = np.nonzero(inside)
             tq = tt[q]
             ii, jj = i0[tq] + dy, j0[tq] + dx
-            on = (ii < h) & (jj < w)  # boxes clipped at the image's far edges
+            on = (ii <= r1) & (jj <= c1)  # boxes clipped at the window's far edges
             tq, ii, jj, dx, dy = tq[on], ii[on], jj[on], dx[on], dy[on]
             iz = inv_z[tq, 0] * dx + inv_z[tq, 1] * dy + inv_z[tq, 2]
             d = (1.0 / iz).astype(np.float32)
             key = (d.view(np.int32).astype(np.int64) << 8) | lab[tq]
-            np.minimum.at(zbuf, ii * w + jj, key)
-    hit = zbuf != np.iinfo(np.int64).max
-    labels = np.where(hit, zbuf & 0xFF, 0).astype(np.uint8)
-    depth = np.where(hit, (zbuf >> 8).astype(np.int32).view(np.float32), np.float32(np.inf))
-    return labels.reshape(h, w), depth.reshape(h, w)
+            pix = ii * w + jj
+            for zbuf, sh in zip(zbufs, shown):
+                if sh.all():
+                    np.minimum.at(zbuf, pix, key)
+                else:
+                    m = sh[tq]
+                    np.minimum.at(zbuf, pix[m], key[m])
+    out = []
+    for zbuf in zbufs:
+        hit = zbuf != empty
+        labels = np.where(hit, zbuf & 0xFF, 0).astype(np.uint8)
+        depth = np.where(hit, (zbuf >> 8).astype(np.int32).view(np.float32), np.float32(np.inf))
+        out.append((labels.reshape(h, w), depth.reshape(h, w)))
+    return out
 
 
 _STEPS = np.unique(np.rint(1.41 ** np.arange(40)).astype(np.int64))
@@ -125,13 +149,35 @@ def mesh_face_labels(spec: MeshSpec) -> np.ndarray:
     return spec.face_labels()
 
 
+def render_views(scene: SceneDescription, views: Sequence[str] = ("HO",),
+                 window: tuple[int, int, int, int] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{view: (labels, depth)}: the images Cycles' Material Index and Depth passes would show for
+    each of ``views`` ('HO', 'H', 'O'; the engine's roles hidden per view), from one rasterisation
+    (see :func:`rasterize`, and its ``window``)."""
+    m = scene.meshes
+    layers = [[x.role not in HIDDEN_IN_VIEW[v] for x in m] for v in views]
+    out = rasterize([x.vertices for x in m], [x.faces for x in m], [mesh_face_labels(x) for x in m], scene.camera,
+                    layers, window)
+    return dict(zip(views, out))
+
+
+def screen_box(meshes: Sequence[MeshSpec], camera: Camera) -> tuple[int, int, int, int] | None:
+    """(row0, row1, col0, col1) of the pixels whose centres the meshes' projected vertices span
+    (clipped to the image), or None when no vertex is in front of the camera."""
+    v = np.concatenate([np.asarray(x.vertices, np.float64) for x in meshes])
+    v = v[-v[:, 2] > NEAR]
+    if not len(v):
+        return None
+    uv = camera.project(v)
+    c0, c1 = np.ceil(uv[:, 0].min() - 0.5), np.floor(uv[:, 0].max() - 0.5)
+    r0, r1 = np.ceil(uv[:, 1].min() - 0.5), np.floor(uv[:, 1].max() - 0.5)
+    w, h = int(camera.width), int(camera.height)
+    return (int(np.clip(r0, 0, h)), int(np.clip(r1, -1, h - 1)), int(np.clip(c0, 0, w)), int(np.clip(c1, -1, w - 1)))
+
+
 def render_labels(scene: SceneDescription, view: str = "HO") -> tuple[np.ndarray, np.ndarray]:
-    """The (labels, depth) images Cycles' Material Index and Depth passes would show for ``view``
-    ('HO', 'H', 'O'; the engine's roles hidden per view), see :func:`rasterize`."""
-    hidden = HIDDEN_IN_VIEW[view]
-    shown = [m for m in scene.meshes if m.role not in hidden]
-    return rasterize([m.vertices for m in shown], [m.faces for m in shown], [mesh_face_labels(m) for m in shown],
-                     scene.camera)
+    """The (labels, depth) images of one view, see :func:`render_views`."""
+    return render_views(scene, (view,))[view]
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:

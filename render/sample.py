@@ -102,7 +102,7 @@ class SampleRenderer:
         a = s.annotations
         rec = self.lib.record(a["object_id"])
         sample_id = object_sample_id(a["object_id"], rec)
-        mesh = self.lib.load(a["object_id"])
+        mesh = self.sampler.load_mesh(a["object_id"])  # the sampler's cached copy: no second OBJ parse
         # ShapeNet convention for the dataset's model_normalized: unit bounding-box diagonal
         # (ShapeNet models keep their own normalised coordinates, scale = the manifest's factor).
         obj_scale = float(rec["scale"]) if rec.get("source") == "shapenet" else float(np.linalg.norm(mesh.extents))

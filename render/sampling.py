@@ -162,6 +162,10 @@ class SceneSampler:
         # Hand faces split into palm (the wrist part) and fingers for the labels.
         self._finger_face = (model.part_labels[model.faces] != 0).sum(1) >= 2
 
+    def load_mesh(self, object_id: str) -> trimesh.Trimesh:
+        """The manifest mesh of ``object_id`` (cached per worker; do not modify it)."""
+        return self._load(object_id)
+
     def sample(self, rng: np.random.Generator, seed: int) -> SampledScene:
         ref = self.grasps.refs[int(rng.integers(len(self.grasps.refs)))]
         g = ref.grasp

@@ -9,7 +9,7 @@ import pytest
 from obman_gen.scene import LABEL_OBJECT, LABEL_RIGHT_HAND, Camera, MaterialSpec, MeshSpec, SceneDescription
 from render.filters import HAND_LABELS, Visibility
 from render.prepass import Margin, clear_rejection
-from render.raster import iou, rasterize, render_labels
+from render.raster import iou, rasterize, render_labels, render_views
 
 
 def _quad(x0, x1, y0, y1, z):
@@ -24,7 +24,7 @@ def test_quads_cover_exactly_the_pixel_centres_inside_and_the_nearest_wins():
     far = _quad(-0.5, 0.5, -0.3, 0.3, -2.0)
     near = _quad(-0.05, 0.25, -0.1, 0.02, -1.0)
     for (va, fa), (vb, fb), la, lb in ((far, near, 7, 9), (near, far, 9, 7)):  # far is 7, near 9
-        labels, depth = rasterize([va, vb], [fa, fb], [np.full(2, la), np.full(2, lb)], cam)
+        [(labels, depth)] = rasterize([va, vb], [fa, fb], [np.full(2, la), np.full(2, lb)], cam)
         j, i = np.meshgrid(np.arange(64) + 0.5, np.arange(48) + 0.5)
 
         def covered(x0, x1, y0, y1, z):  # pixel centres inside the projected rectangle
@@ -47,7 +47,7 @@ def test_depth_is_perspective_correct_on_a_slanted_plane_and_behind_the_camera_i
     xs = np.array([-0.4, 0.4, 0.4, -0.4])
     v = np.c_[xs, [-0.4, -0.4, 0.4, 0.4], -1 - 0.5 * xs]
     behind = _quad(-1, 1, -1, 1, 0.5)  # behind the camera: never drawn
-    labels, depth = rasterize([v, behind[0]], [np.array([[0, 1, 2], [0, 2, 3]]), behind[1]],
+    [(labels, depth)] = rasterize([v, behind[0]], [np.array([[0, 1, 2], [0, 2, 3]]), behind[1]],
                               [np.full(2, 5), np.full(2, 6)], cam)
     assert 6 not in labels and (labels == 5).sum() > 100
     i, j = np.nonzero(labels == 5)
@@ -115,5 +115,7 @@ def test_render_labels_hides_roles_per_view():
     scene = SceneDescription(meshes=[MeshSpec("object", "object", v, f, mat(LABEL_OBJECT)),
                                      MeshSpec("hand", "hand", vb, fb, mat(LABEL_RIGHT_HAND))], camera=cam)
     ho, o = render_labels(scene, "HO")[0], render_labels(scene, "O")[0]
+    both = render_views(scene, ("HO", "O"))  # one rasterisation, the same images
+    assert np.array_equal(both["HO"][0], ho) and np.array_equal(both["O"][0], o)
     assert (ho == LABEL_RIGHT_HAND).sum() > 0 and LABEL_RIGHT_HAND not in o
     assert (o == LABEL_OBJECT).sum() == ((ho == LABEL_OBJECT) | (ho == LABEL_RIGHT_HAND)).sum()
