@@ -2,7 +2,11 @@
 next attempt seed until the sample passes the visibility filter."""
 from __future__ import annotations
 
+import contextlib
+import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +38,17 @@ class RejectedAll(RuntimeError):
     pass
 
 
+@dataclass
+class Prepared:
+    """One attempt, sampled and pre-passed: its scene for Cycles, or why it was rejected."""
+
+    attempt: int
+    seed: int
+    scene: Any  # render.sampling.SampledScene, None when rejected
+    rejection: dict | None  # {"attempt", "reason", "by"}
+    prepass_seconds: float = 0.0
+
+
 class SampleRenderer:
     """Everything one worker needs for one split: hand, objects, grasps, backgrounds, engine."""
 
@@ -56,29 +71,83 @@ class SampleRenderer:
                                     smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
+        self._sampler_lock = threading.Lock()
+        self._pool: ThreadPoolExecutor | None = None
+        self._ahead: tuple[int, Future] | None = None  # (index, its attempts being prepared)
 
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
         self.engine.close()
 
-    def render_index(self, index: int) -> dict[str, Any]:
+    # -- attempts: sampled and pre-passed here or, ahead of time, on a background thread ------------
+    def _prepare(self, index: int, attempt: int) -> Prepared:
+        """Sample attempt ``attempt`` of ``index`` and run the pre-pass on it."""
         r, stage = self.cfg.render, f"render/{self.split}"
-        rejected: list[dict] = []  # {"attempt", "reason", "by": "sampler" | "raster" | "cycles"}
-        render_s = prepass_s = 0.0
-        for attempt in range(r.max_attempts):
-            rng = derive_rng(self.cfg.seed, stage, index, attempt)
-            seed = derive_seed(self.cfg.seed, stage, index, attempt)
+        rng = derive_rng(self.cfg.seed, stage, index, attempt)
+        seed = derive_seed(self.cfg.seed, stage, index, attempt)
+        with self._sampler_lock:  # one thread at a time in the sampler (its caches)
             try:
                 s = self.sampler.sample(rng, seed)
             except BodyCoversCamera as exc:
-                rejected.append({"attempt": attempt, "reason": str(exc), "by": "sampler"})
+                return Prepared(attempt, seed, None, {"attempt": attempt, "reason": str(exc), "by": "sampler"})
+        if not r.prepass:
+            return Prepared(attempt, seed, s, None)
+        t0 = time.perf_counter()  # clear failures never reach Cycles (render/prepass.py)
+        reason = clear_rejection(predict(s.scene), r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
+        dt = time.perf_counter() - t0
+        if reason:
+            return Prepared(attempt, seed, None, {"attempt": attempt, "reason": reason, "by": "raster"}, dt)
+        return Prepared(attempt, seed, s, None, dt)
+
+    def _prepare_until_pass(self, index: int) -> list[Prepared]:
+        """Attempts 0, 1, ... of ``index`` up to the first that Cycles must render."""
+        out: list[Prepared] = []
+        for attempt in range(self.cfg.render.max_attempts):
+            out.append(self._prepare(index, attempt))
+            if out[-1].rejection is None:
+                break
+        return out
+
+    def _ahead_start(self, index: int) -> None:
+        """Prepare ``index``'s first attempts on the background thread (while Cycles renders): the
+        Cycles render calls release the GIL, so sampling and the pre-pass overlap them."""
+        if self._ahead is not None and self._ahead[0] == index:
+            return
+        self._ahead_take(None)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="obman-prepare")
+        self._ahead = (index, self._pool.submit(self._prepare_until_pass, index))
+
+    def _ahead_take(self, index: int | None) -> list[Prepared]:
+        """The attempts prepared ahead for ``index`` (its sampling errors re-raised), or [] (those
+        prepared for another index are dropped)."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is None:
+            return []
+        if ahead[0] != index:
+            with contextlib.suppress(Exception):
+                ahead[1].result()
+            return []
+        return ahead[1].result()
+
+    def render_index(self, index: int, prefetch: int | None = None) -> dict[str, Any]:
+        """Render sample ``index``; ``prefetch``: the index rendered next, whose attempts are then
+        sampled on a background thread while this one is in Cycles (the content is the same)."""
+        r = self.cfg.render
+        rejected: list[dict] = []  # {"attempt", "reason", "by": "sampler" | "raster" | "cycles"}
+        render_s = prepass_s = 0.0
+        queued = self._ahead_take(index)
+        for attempt in range(r.max_attempts):
+            p = queued[attempt] if attempt < len(queued) else self._prepare(index, attempt)
+            prepass_s += p.prepass_seconds
+            if p.rejection is not None:
+                rejected.append(p.rejection)
                 continue
-            if r.prepass:  # clear failures never reach Cycles (render/prepass.py)
-                t0 = time.perf_counter()
-                reason = clear_rejection(predict(s.scene), r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
-                prepass_s += time.perf_counter() - t0
-                if reason:
-                    rejected.append({"attempt": attempt, "reason": reason, "by": "raster"})
-                    continue
+            s, seed = p.scene, p.seed
+            if prefetch is not None:
+                self._ahead_start(prefetch)
             views = self.engine.render(s.scene, views=("HO",))
             render_s += views["HO"].render_seconds
             if hand_pixels(views["HO"].labels) < r.min_hand_pixels:

@@ -109,11 +109,11 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
         _apply(cfg, cfg_dict, "worker")
         renderer = SampleRenderer(cfg, shard["split"])
         queue.put(("ready", -1, {"cpu_seconds": time.process_time()}))
-        for i in indices:
+        for k, i in enumerate(indices):
             if parent_pid is not None:
                 exit_if_orphaned(parent_pid)  # where prctl is missing: stop at the next sample
             try:
-                info = _timed_render(renderer, i)
+                info = _timed_render(renderer, i, indices[k + 1] if k + 1 < len(indices) else None)
                 queue.put(("ok", i, info))
             except Exception as exc:  # one bad sample is reported, the worker goes on
                 queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"))
@@ -123,11 +123,12 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
     queue.put(("exit", -1, None))
 
 
-def _timed_render(renderer, i: int) -> dict:
+def _timed_render(renderer, i: int, then: int | None = None) -> dict:
     """``renderer.render_index(i)``'s info plus the CPU seconds of this process (every thread, Cycles'
-    included) and the wall seconds it took."""
+    included) and the wall seconds it took. ``then``: the index rendered next (its attempts are
+    sampled while this one is in Cycles)."""
     c0, t0 = time.process_time(), time.perf_counter()
-    info = renderer.render_index(i)
+    info = renderer.render_index(i, prefetch=then)
     info["cpu_seconds"], info["sample_seconds"] = time.process_time() - c0, time.perf_counter() - t0
     return info
 
@@ -179,9 +180,9 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
 
         own = renderer is None
         renderer = SampleRenderer(cfg, shard.split) if own else renderer
-        for i in todo:
+        for k, i in enumerate(todo):
             try:
-                infos[i] = _timed_render(renderer, i)
+                infos[i] = _timed_render(renderer, i, todo[k + 1] if k + 1 < len(todo) else None)
             except Exception as exc:
                 failed[i] = f"{type(exc).__name__}: {exc}"
             bar.update(1)

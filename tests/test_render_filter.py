@@ -113,20 +113,27 @@ def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path, pre
 
 
 def test_prepass_keeps_the_same_attempts_and_files(planned, tmp_path):  # noqa: F811
-    """The same seed gives the same dataset with the pre-pass on and off: kept attempts, rejection
-    reasons, meta and label files; only where each rejection was decided differs."""
-    from render.shard import render_shard
+    """The same seed gives the same dataset with the pre-pass and prefetching on (the shard runner
+    samples the next index while Cycles renders) and both off (one index after the other): kept
+    attempts, rejection reasons, meta and label files; only where each rejection was decided differs."""
+    from render.plan import load_or_create_plan
+    from render.sample import SampleRenderer
+    from render.shard import _prepare_dataset_dir, render_shard
 
-    runs = {}
-    for prepass in (False, True):
-        out = tmp_path / f"ds_{prepass}"
-        s = render_shard(_size_cfg(planned, out, extra=(f"render.prepass={str(prepass).lower()}",)), 0,
-                         progress=False, in_process=True)
-        assert s.rendered == 4 and not s.failed
-        runs[prepass] = (out, s)
-    (off, s_off), (on, s_on) = runs[False], runs[True]
-    assert "raster" not in s_off.rejected_by and s_on.rejected_by.get("raster", 0) >= 1, (s_off, s_on)
-    assert s_on.rejected_attempts == s_off.rejected_attempts
+    off = tmp_path / "ds_off"
+    cfg = _size_cfg(planned, off, extra=("render.prepass=false",))
+    _prepare_dataset_dir(cfg, off, load_or_create_plan(cfg))
+    r = SampleRenderer(cfg, "train")
+    try:
+        infos = [r.render_index(i) for i in range(4)]  # no prefetch
+    finally:
+        r.close()
+    assert not any(x["by"] == "raster" for info in infos for x in info["rejected"])
+    on = tmp_path / "ds_on"
+    s_on = render_shard(_size_cfg(planned, on), 0, progress=False, in_process=True)
+    assert s_on.rendered == 4 and not s_on.failed
+    assert s_on.rejected_by.get("raster", 0) >= 1, s_on
+    assert s_on.rejected_attempts == sum(len(info["rejected"]) for info in infos)
     for i in range(4):
         a, b = read_meta(sample_paths(off, "train", i)["meta"]), read_meta(sample_paths(on, "train", i)["meta"])
         ra, rb = a.pop("rejected_attempts"), b.pop("rejected_attempts")
