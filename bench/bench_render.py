@@ -2,8 +2,10 @@
 
 1. s/sample for a 20-sample shard at 256² with default quality (8 samples + fast OIDN), HO+H+O
    views with every pass written (the real ``render_shard`` pipeline, one spawned worker), body
-   off and on; the ratio of total pipeline time to the time inside Cycles' render calls; the
-   share of attempts rejected per filter reason; the worker's peak RSS.
+   off and on; the ratio of total pipeline time to the time inside Cycles' render calls, and of
+   the time inside the samples (steady state: no worker start) to it; the worker's start; the
+   share of attempts rejected per filter reason and by stage (sampler, raster pre-pass, Cycles);
+   the worker's peak RSS.
 2. RSS of one worker over BENCH_RENDER_RSS_SAMPLES (default 200) samples (should stay flat).
 Grasps for a few procedural objects are planned first with a reduced search.
 """
@@ -66,6 +68,9 @@ def measure(n_samples: int = 20, size: int = 256, bodies=(False, True), manifest
                 "s_per_sample": s.seconds / max(s.rendered, 1),
                 "cycles_s_per_sample": s.render_seconds / max(s.rendered, 1),
                 "pipeline_over_render": s.seconds / s.render_seconds if s.render_seconds else float("nan"),
+                "steady_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else float("nan"),
+                "worker_start_s": s.worker_starts[0][0] if s.worker_starts else float("nan"),
+                "rejected_by": dict(s.rejected_by), "prepass_s_per_sample": s.prepass_seconds / max(s.rendered, 1),
                 "rejected_attempts": s.rejected_attempts, "n_attempts": rec["n_attempts"],
                 "rejections": dict(sorted(rec["rejections"].items())), "worker_peak_rss_mb": rss.peak_mb(),
                 "samples_per_quality": cfg.render.cycles_samples, "denoise": cfg.render.denoise,
@@ -107,7 +112,9 @@ def main() -> None:
                   f"shard at {r['size']}² (HO+H+O with passes, {b['samples_per_quality']} samples + "
                   f"{'fast OIDN' if b['denoise'] else 'no denoise'}, worker start included); "
                   f"{b['cycles_s_per_sample']:.2f} s/sample inside Cycles' render calls; pipeline/render-call time "
-                  f"{b['pipeline_over_render']:.2f}; {b['rejected_attempts']} rejected attempts; "
+                  f"{b['pipeline_over_render']:.2f} (steady state, inside samples: {b['steady_over_render']:.2f}; "
+                  f"worker start {b['worker_start_s']:.1f} s); {b['rejected_attempts']} rejected attempts "
+                  f"{b['rejected_by']}; "
                   f"worker peak RSS {b['worker_peak_rss_mb']:.0f} MB")
             shares = {k: f"{100 * v / max(b['n_attempts'], 1):.0f}%" for k, v in b["rejections"].items()}
             print(f"  attempts {b['n_attempts']} for {b['samples']} samples; rejected by filter: {shares}")

@@ -1,18 +1,21 @@
 """``make bench``: a quick run of every benchmark, printed as one Markdown table.
 
-    .venv/bin/python bench/run_all.py [--grasp-objects 3] [--render-samples 8] [--scale-shards 4]
-        [--scale-shard-size 4] [--loader-samples 64] [--loader-epochs 3] [--verbose]
+    .venv/bin/python bench/run_all.py [--grasp-objects 3] [--render-samples 8] [--cost-samples 8]
+        [--cluster-cores 400] [--scale-shards 4] [--scale-shard-size 4] [--loader-samples 64]
+        [--loader-epochs 3] [--verbose]
 
 Runs, in turn and in this process: the hand forward (bench_hand), procedural object generation
 (bench_objects), grasp planning of a few procedural objects with the default configuration's
 planner (bench_grasps), one render shard at 256² with body off and on through the real
-``render_shard`` pipeline (bench_render, reusing those grasps), the dataset loader with 0 and 2
-DataLoader workers (bench_loader), and the same small render plan launched with 1 then 2 local
-workers (bench_launch). Every figure is measured in this run. The stages' own output goes to a
-log in the temporary folder (--verbose: to the terminal); on a failure its tail is printed.
-Each default can also be set by an environment variable: BENCH_GRASP_OBJECTS,
-BENCH_RENDER_SAMPLES, BENCH_SCALE_SHARDS, BENCH_SCALE_SHARD_SIZE, BENCH_LOADER_SAMPLES,
-BENCH_LOADER_EPOCHS. The full, detailed benchmarks: ``make bench-full`` (each bench_*.py script).
+``render_shard`` pipeline (bench_render, reusing those grasps), CPU-seconds per object and per
+sample at 1 and 2 Cycles threads with an ObMan-scale cluster estimate (bench_cost), the dataset
+loader with 0 and 2 DataLoader workers (bench_loader), and the same small render plan launched
+with 1 then 2 local workers (bench_launch). Every figure is measured in this run. The stages' own
+output goes to a log in the temporary folder (--verbose: to the terminal); on a failure its tail
+is printed. Each default can also be set by an environment variable: BENCH_GRASP_OBJECTS,
+BENCH_RENDER_SAMPLES, BENCH_COST_SAMPLES, BENCH_COST_CORES, BENCH_SCALE_SHARDS,
+BENCH_SCALE_SHARD_SIZE, BENCH_LOADER_SAMPLES, BENCH_LOADER_EPOCHS. The full, detailed benchmarks:
+``make bench-full`` (each bench_*.py script).
 """
 from __future__ import annotations
 
@@ -217,6 +220,9 @@ def main(argv=None) -> int:
                     f"spp{' + OIDN' if b['denoise'] else ''}, HO+H+O + all passes, 1 worker ({cpus} Cycles threads), its "
                     f"start included; "
                     f"{b['cycles_s_per_sample']:.2f} s/sample in Cycles' render calls")
+            run.row(f"render steady-state pipeline/render-call time, {body}", _fmt(b["steady_over_render"]), "ratio",
+                    f"same shard: wall inside the samples over wall inside Cycles' render calls (worker start "
+                    f"{_fmt(b['worker_start_s'], 1)} s excluded); pre-pass {1e3 * b['prepass_s_per_sample']:.0f} ms/sample")
         for key in ("body_off", "body_on"):
             b, body = r[key], key.replace("_", " ")
             att = max(b["n_attempts"], 1)
