@@ -1,5 +1,12 @@
 """Render one sample index: sample a scene, render HO/O/H, filter, write — retrying with the
-next attempt seed until the sample passes the visibility filter."""
+next attempt seed until the sample passes the visibility filter.
+
+Before Cycles, each attempt goes through the rasterised pre-pass (:mod:`render.prepass`): one
+that clearly fails the filter is rejected without a render. The next index's attempts are
+sampled and pre-passed on a background thread while this index is in Cycles (whose render calls
+release the GIL); an attempt's content depends only on (seed, split, index, attempt), so which
+thread prepares it changes nothing.
+"""
 from __future__ import annotations
 
 import contextlib
