@@ -124,8 +124,8 @@ def describe(g: dict, render: dict[int, dict], est: Estimate, cores: int) -> lis
     lines += [
         f"ObMan-scale run ({n:,} samples = {' + '.join(f'{v:,} {k}' for k, v in OBMAN_SAMPLES.items())}; "
         f"{OBMAN_OBJECTS:,} objects x 2 grasps): {est.core_h:,.0f} core-hours (grasps {est.grasp_core_h:,.0f}, "
-        f"render {est.render_core_h:,.0f}); on {cores} cores {est.wall_h:.1f} h wall (grasps {est.grasp_wall_h:.1f} h, "
-        f"render {est.render_wall_h:.1f} h with {est.workers} workers x {est.render_threads} Cycles thread(s), "
+        f"render {est.render_core_h:,.0f}); on {cores} cores {est.wall_h:.2f} h wall (grasps {est.grasp_wall_h:.2f} h, "
+        f"render {est.render_wall_h:.2f} h with {est.workers} workers x {est.render_threads} Cycles thread(s), "
         f"{est.memory_gb:.0f} GB resident in all)",
         "assumptions: the cluster's cores as fast as this machine's, one unit per core (a planner per object, "
         "a render worker per core or per two cores, the cheaper per sample), no idle cores except planning's last "

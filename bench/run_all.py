@@ -262,8 +262,8 @@ def main(argv=None) -> int:
         run.row("ObMan-scale run, CPU", _fmt(e.core_h, 0), "core-hours",
                 f"153K samples + 2,772 objects; grasps {e.grasp_core_h:,.0f}, render {e.render_core_h:,.0f} "
                 f"(assumptions below the table)")
-        run.row(f"ObMan-scale run on {c['cores']} cores", _fmt(e.wall_h, 1), "h wall",
-                f"grasps {e.grasp_wall_h:.1f} h + render {e.render_wall_h:.1f} h, {e.workers} workers x "
+        run.row(f"ObMan-scale run on {c['cores']} cores", _fmt(e.wall_h, 2), "h wall",
+                f"grasps {e.grasp_wall_h:.2f} h + render {e.render_wall_h:.2f} h, {e.workers} workers x "
                 f"{e.render_threads} thread(s), {e.memory_gb:.0f} GB resident")
         cost_lines = c["lines"]
 
