@@ -172,7 +172,8 @@ def _run_render(cfg: Config, task: Task, report: Report) -> TaskResult:
                      on_sample=lambda i, ok: report("unit", task.key, 1))
     failures = [{"item": i, "error": "see shards/shard_%04d.failed.json" % shard_id} for i in s.failed]
     return TaskResult(key=task.key, ok=not s.failed, done=s.rendered, resumed=s.resumed, failures=failures,
-                      info={"rejected_attempts": s.rejected_attempts, "render_seconds": s.render_seconds})
+                      info={"rejected_attempts": s.rejected_attempts, "rejected_by": s.rejected_by,
+                            "render_seconds": s.render_seconds})
 
 
 # ---------------------------------------------------------------------------------------- entry
