@@ -88,14 +88,19 @@ def cluster_estimate(grasp_cpu_s_per_object: float, render: dict[int, dict], cor
     """Core-hours and wall hours of planning ``objects`` and rendering ``samples`` on ``cores`` cores.
 
     ``render``: {threads: render_cpu(...)}; the thread count with the fewer core-seconds per sample
-    (threads x wall time, at least the CPU time) is used, each worker holding ``threads`` cores. Worker starts are amortised over
+    is used, each worker holding ``threads`` cores: CPU-s at 1 thread (a dedicated core), threads x
+    wall time (at least the CPU time) above. Worker starts are amortised over
     ``render.recycle_every`` samples. Objects are whole units: the planning wall time is
     ceil(objects / cores) rounds of the mean per-object time (one core each).
     """
-    def core_s(t: int) -> float:  # a worker with t threads holds t cores for its wall time (>= its CPU-s)
+    def core_s(t: int) -> float:
+        # One thread on a dedicated core: its core-seconds are its CPU-seconds (this machine's wall
+        # time is not used: other jobs share it). t threads hold t cores for the wall time, at least
+        # the CPU time (the serial parts leave the other cores idle).
         r = render[t]
         start = (r["start_cpu_s"] if math.isfinite(r["start_cpu_s"]) else 0.0) / max(r["recycle_every"], 1)
-        return max(r["cpu_s_per_sample"], t * r["wall_s_per_sample"]) + start
+        work = r["cpu_s_per_sample"] if t == 1 else max(r["cpu_s_per_sample"], t * r["wall_s_per_sample"])
+        return work + start
 
     t = min(render, key=core_s)
     r = render[t]
@@ -128,7 +133,8 @@ def describe(g: dict, render: dict[int, dict], est: Estimate, cores: int) -> lis
         f"render {est.render_wall_h:.2f} h with {est.workers} workers x {est.render_threads} Cycles thread(s), "
         f"{est.memory_gb:.0f} GB resident in all)",
         "assumptions: the cluster's cores as fast as this machine's, one unit per core (a planner per object, "
-        "a render worker per core or per two cores, the cheaper per sample), no idle cores except planning's last "
+        "a render worker per core at 1 Cycles thread, its core-seconds = its CPU-seconds, or per two cores at 2 "
+        "threads, 2 x its wall time, whichever is cheaper per sample), no idle cores except planning's last "
         f"round (ceil({OBMAN_OBJECTS}/{cores}) rounds of the mean object), no I/O, queueing or node start cost, "
         "worker starts amortised over render.recycle_every samples; procedural objects stand for ShapeNet's "
         "(scanned meshes planned 1.5-1.8x slower in issue 15's figures), rejection rates as measured on these "
