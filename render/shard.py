@@ -54,6 +54,17 @@ class ShardSummary:
     failed: list[int]
     seconds: float
     render_seconds: float
+    #: Rejected attempts by where they were decided: "sampler" (body at the camera), "raster" (the
+    #: pre-pass, no Cycles render), "cycles" (after one or two Cycles renders).
+    rejected_by: dict[str, int] = field(default_factory=dict)
+    #: Seconds spent in the rasterised pre-pass (inside ``seconds``, outside ``render_seconds``).
+    prepass_seconds: float = 0.0
+    #: CPU seconds of the renderer's process (all threads) inside its samples (worker starts excluded).
+    cpu_seconds: float = 0.0
+    #: Wall seconds inside the samples (steady state: worker starts and the shard's set-up excluded).
+    sample_seconds: float = 0.0
+    #: (wall, CPU) seconds of each spawned worker's start, to its renderer being ready (none in process).
+    worker_starts: list[tuple[float, float]] = field(default_factory=list)
     #: Records this run could not write (a full disk, say): the shard is not known complete.
     record_errors: list[str] = field(default_factory=list)
 
@@ -61,7 +72,8 @@ class ShardSummary:
         per = self.seconds / max(self.rendered, 1)
         share = self.seconds / self.render_seconds if self.render_seconds else float("nan")
         text = (f"shard {self.shard} ({self.split}): {self.samples} samples ({self.rendered} rendered, "
-                f"{self.resumed} already done, {len(self.failed)} failed), {self.rejected_attempts} rejected attempts; "
+                f"{self.resumed} already done, {len(self.failed)} failed), {self.rejected_attempts} rejected attempts "
+                f"({', '.join(f'{v} by {k}' for k, v in sorted(self.rejected_by.items())) or 'none'}); "
                 f"{per:.2f} s/sample, pipeline/render time {share:.2f}")
         return "; ".join([text, *self.record_errors])
 
@@ -96,11 +108,12 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
 
         _apply(cfg, cfg_dict, "worker")
         renderer = SampleRenderer(cfg, shard["split"])
-        for i in indices:
+        queue.put(("ready", -1, {"cpu_seconds": time.process_time()}))
+        for k, i in enumerate(indices):
             if parent_pid is not None:
                 exit_if_orphaned(parent_pid)  # where prctl is missing: stop at the next sample
             try:
-                info = renderer.render_index(i)
+                info = _timed_render(renderer, i, indices[k + 1] if k + 1 < len(indices) else None)
                 queue.put(("ok", i, info))
             except Exception as exc:  # one bad sample is reported, the worker goes on
                 queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"))
@@ -108,6 +121,16 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
     except Exception as exc:
         queue.put(("fatal", -1, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"))
     queue.put(("exit", -1, None))
+
+
+def _timed_render(renderer, i: int, then: int | None = None) -> dict:
+    """``renderer.render_index(i)``'s info plus the CPU seconds of this process (every thread, Cycles'
+    included) and the wall seconds it took. ``then``: the index rendered next (its attempts are
+    sampled while this one is in Cycles)."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    info = renderer.render_index(i, prefetch=then)
+    info["cpu_seconds"], info["sample_seconds"] = time.process_time() - c0, time.perf_counter() - t0
+    return info
 
 
 def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: bool = False,
@@ -150,15 +173,16 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
     t0 = time.perf_counter()
     infos: dict[int, dict] = {}
     failed: dict[int, str] = {}
+    starts: list[tuple[float, float]] = []  # (wall, CPU) seconds of each worker's start
     bar = tqdm(total=len(todo), desc=f"shard {shard_id} ({shard.split})", unit="sample", disable=not progress or None)
     if in_process or renderer is not None:
         from render.sample import SampleRenderer
 
         own = renderer is None
         renderer = SampleRenderer(cfg, shard.split) if own else renderer
-        for i in todo:
+        for k, i in enumerate(todo):
             try:
-                infos[i] = renderer.render_index(i)
+                infos[i] = _timed_render(renderer, i, todo[k + 1] if k + 1 < len(todo) else None)
             except Exception as exc:
                 failed[i] = f"{type(exc).__name__}: {exc}"
             bar.update(1)
@@ -176,6 +200,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
             queue = ctx.Queue()
             proc = ctx.Process(target=_worker, args=(cfg.to_dict(), shard.__dict__, batch, queue, os.getpid()),
                                daemon=True)
+            t_spawn = time.perf_counter()
             proc.start()
             seen: set[int] = set()
             while True:
@@ -187,6 +212,9 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                     continue
                 if kind == "exit":
                     break
+                if kind == "ready":  # the worker's start: spawn, imports, SampleRenderer
+                    starts.append((time.perf_counter() - t_spawn, payload["cpu_seconds"]))
+                    continue
                 if kind == "fatal":
                     proc.join()
                     raise ShardError(f"shard {shard_id}: the render worker could not start: {payload}")
@@ -212,7 +240,13 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
     render_s = sum(v.get("render_seconds", 0.0) for v in infos.values())
     summary = ShardSummary(shard=shard_id, split=shard.split, samples=shard.stop - shard.start, rendered=len(infos),
                            resumed=resumed, rejected_attempts=sum(len(v.get("rejected", [])) for v in infos.values()),
-                           failed=sorted(failed), seconds=seconds, render_seconds=render_s)
+                           failed=sorted(failed), seconds=seconds, render_seconds=render_s,
+                           rejected_by=dict(Counter(x.get("by", "cycles") for v in infos.values()
+                                                    for x in v.get("rejected", []))),
+                           prepass_seconds=sum(v.get("prepass_seconds", 0.0) for v in infos.values()),
+                           cpu_seconds=sum(v.get("cpu_seconds", 0.0) for v in infos.values()),
+                           sample_seconds=sum(v.get("sample_seconds", 0.0) for v in infos.values()),
+                           worker_starts=starts)
     failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"
     if failed:
         first = min(failed)
@@ -245,7 +279,7 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
     from obman_gen.dataset.card import sha256_file
     from obman_gen.dataset.writer import read_meta
 
-    checksums, file_sums, reasons = {}, {}, Counter()
+    checksums, file_sums, reasons, by = {}, {}, Counter(), Counter()
     attempts = 0
     for i in shard.indices():
         paths = sample_paths(out, shard.split, i)
@@ -255,13 +289,16 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
         meta = read_meta(p)
         for r in meta.get("rejected_attempts", []):
             reasons[r["reason"]] += 1
+            by[r.get("by", "unrecorded")] += 1  # datasets from before the pre-pass did not say
         attempts += 1 + len(meta.get("rejected_attempts", []))
     rec = {
         "shard": shard.shard, "split": shard.split, "start": shard.start, "stop": shard.stop,
         "n_samples": shard.stop - shard.start, "n_attempts": attempts, "rejections": dict(reasons),
+        "rejections_by": dict(by),
         "plan_hash": plan_hash(plan), "base_seed": plan["base_seed"],
         "last_run": {"rendered": summary.rendered, "seconds": round(summary.seconds, 2),
-                     "render_seconds": round(summary.render_seconds, 2)},
+                     "render_seconds": round(summary.render_seconds, 2),
+                     "prepass_seconds": round(summary.prepass_seconds, 2)},
         "settings": settings,
         "meta_sha256": checksums,
         "file_sha256": file_sums,
