@@ -139,18 +139,20 @@ def anneal(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.ra
 
 
 def _distinct_best(s: SearchState, E: np.ndarray, params: AnnealParams) -> np.ndarray:
+    """Indices of the lowest-energy states, skipping any within ``distinct_trans`` metres and
+    ``distinct_rot`` radians of one already chosen (greedy, in energy order)."""
     order = np.argsort(E, kind="stable")
+    quats = Rotation.from_rotvec(s.rotvec).as_quat()  # (N,4); angle between two = 2 acos |q1.q2|
+    cos_half = np.cos(0.5 * params.distinct_rot)
     chosen: list[int] = []
-    rots = Rotation.from_rotvec(s.rotvec)
     for i in order:
-        ok = True
-        for j in chosen:
-            if (np.linalg.norm(s.trans[i] - s.trans[j]) < params.distinct_trans
-                    and (rots[i].inv() * rots[j]).magnitude() < params.distinct_rot):
-                ok = False
-                break
-        if ok:
-            chosen.append(int(i))
-            if len(chosen) >= params.best_list:
-                break
+        if chosen:
+            c = np.asarray(chosen)
+            near = np.linalg.norm(s.trans[c] - s.trans[i], axis=1) < params.distinct_trans
+            # angle < distinct_rot  <=>  |q1.q2| > cos(distinct_rot / 2)
+            if np.any(near & (np.abs(quats[c] @ quats[i]) > cos_half)):
+                continue
+        chosen.append(int(i))
+        if len(chosen) >= params.best_list:
+            break
     return np.asarray(chosen)

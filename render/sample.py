@@ -21,7 +21,6 @@ import numpy as np
 
 from obman_gen.backgrounds import library_from_config
 from obman_gen.config import Config
-from obman_gen.dataset.layout import object_dir
 from obman_gen.dataset.meta import build_meta
 from obman_gen.dataset.writer import encode_sample_files, write_object_model, write_sample
 from obman_gen.hand import load_hand_model
