@@ -131,6 +131,8 @@ class RenderConfig(_Section):
     min_obj_visibility: float = Field(0.4, ge=0, le=1)  # share of the object's O-pixels still visible in HO
     max_attempts: int = Field(50, ge=1)  # resampling attempts per sample index before the shard reports it
     recycle_every: int = Field(200, ge=0)  # a worker process renders this many samples, then is replaced (0 = never)
+    # cameras per posed scene: K consecutive sample indices are K views of one grasp (render/views.py)
+    views_per_scene: int = Field(1, ge=1)
 
     @field_validator("device")
     @classmethod
@@ -143,6 +145,9 @@ class RenderConfig(_Section):
     def _ranges(self) -> RenderConfig:
         if self.z_min > self.z_max:
             raise PydanticCustomError("z_range", f"render.z_min ({self.z_min}) must be <= render.z_max ({self.z_max})")
+        if self.shard_size % self.views_per_scene:
+            raise PydanticCustomError("views", f"render.shard_size ({self.shard_size}) must be a multiple of "
+                                      f"render.views_per_scene ({self.views_per_scene}): a shard renders whole scenes")
         if self.n_train + self.n_val + self.n_test < 1:
             raise PydanticCustomError("counts", "render.n_train + n_val + n_test must be >= 1 (nothing to render)")
         return self

@@ -36,18 +36,28 @@ class PlanError(UserError, ValueError):
     pass
 
 
-def make_plan(counts: dict[str, int], shard_size: int, base_seed: int) -> dict:
+def make_plan(counts: dict[str, int], shard_size: int, base_seed: int, views_per_scene: int = 1) -> dict:
+    """Shards of ``shard_size`` consecutive indices per split. With ``views_per_scene`` K > 1, index i is
+    view i % K of scene i // K (the plan records K: it changes what every index holds); shards then
+    hold whole scenes, so ``shard_size`` must be a multiple of K."""
+    if shard_size % views_per_scene:
+        raise PlanError(f"render.shard_size ({shard_size}) must be a multiple of render.views_per_scene "
+                        f"({views_per_scene}): a shard renders whole scenes")
     shards, k = [], 0
     for split in ("train", "val", "test"):
         for start in range(0, counts.get(split, 0), shard_size):
             shards.append({"shard": k, "split": split, "start": start, "stop": min(start + shard_size, counts[split])})
             k += 1
-    return {"format": FORMAT, "base_seed": base_seed, "counts": counts, "shard_size": shard_size, "shards": shards}
+    plan = {"format": FORMAT, "base_seed": base_seed, "counts": counts, "shard_size": shard_size, "shards": shards}
+    if views_per_scene > 1:  # single-view plans (and their hashes) stay as they were
+        plan["views_per_scene"] = views_per_scene
+    return plan
 
 
 def plan_from_config(cfg) -> dict:
     r = cfg.render
-    return make_plan({"train": r.n_train, "val": r.n_val, "test": r.n_test}, r.shard_size, cfg.seed)
+    return make_plan({"train": r.n_train, "val": r.n_val, "test": r.n_test}, r.shard_size, cfg.seed,
+                     r.views_per_scene)
 
 
 def plan_hash(plan: dict) -> str:

@@ -1,5 +1,11 @@
 """Render one sample index: sample a scene, render HO/O/H, filter, write — retrying with the
-next attempt seed until the sample passes the visibility filter."""
+next attempt seed until the sample passes the visibility filter.
+
+With ``render.views_per_scene`` K > 1, index i is view v = i % K of scene s = i // K. View 0 is
+what index s would be with K = 1 (scene attempts ``derive_rng(seed, "render/<split>", s, a)``);
+view v > 0 moves that accepted scene into another camera drawn from
+``derive_rng(seed, "render/<split>/view", s, v, a')``, resampling the camera (not the scene)
+until the view passes the filter (:mod:`render.views`)."""
 from __future__ import annotations
 
 import time
@@ -10,9 +16,10 @@ import numpy as np
 
 from obman_gen.backgrounds import library_from_config
 from obman_gen.config import Config
-from obman_gen.dataset.layout import object_dir
+from obman_gen.dataset.annotations import contact_annotations, image_annotations
+from obman_gen.dataset.layout import object_dir, sample_paths
 from obman_gen.dataset.meta import build_meta
-from obman_gen.dataset.writer import encode_sample_files, write_object_model, write_sample
+from obman_gen.dataset.writer import encode_sample_files, read_meta, write_object_model, write_sample
 from obman_gen.hand import load_hand_model
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.scene import Camera
@@ -55,42 +62,121 @@ class SampleRenderer:
                                     smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
         self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
                                     device=r.device, threads=r.threads)
+        self._scene: tuple[int, int, int, Any] | None = None  # (scene id, attempt, seed, SampledScene) last accepted
+        self._object_files: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def close(self) -> None:
         self.engine.close()
 
+    def _filtered(self, scene, with_h: bool = True) -> tuple[dict, Any, str | None, float]:
+        """Render HO (and O, and H when ``with_h``) of ``scene`` through the visibility filter:
+        (views, visibility, rejection reason or None, render seconds)."""
+        r = self.cfg.render
+        views = self.engine.render(scene, views=("HO",))
+        render_s = views["HO"].render_seconds
+        if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
+            return views, None, "hand_pixels", render_s
+        views.update(self.engine.render(scene, views=("O",)))
+        render_s += views["O"].render_seconds
+        vis = visibility(views["HO"].labels, views["O"].labels)
+        reason = vis.reject_reason(r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
+        if reason is None and with_h:
+            views.update(self.engine.render(scene, views=("H",)))
+            render_s += views["H"].render_seconds
+        return views, vis, reason, render_s
+
     def render_index(self, index: int) -> dict[str, Any]:
+        scene_id, view = divmod(index, self.cfg.render.views_per_scene)
+        if view == 0:
+            return self._render_scene(index, scene_id)
+        return self._render_view(index, scene_id, view)
+
+    def _render_scene(self, index: int, scene_id: int, write: bool = True) -> dict[str, Any]:
+        """The first view of scene ``scene_id``: the first scene attempt that passes the filter
+        (``write=False``: find it without writing, for another view of the scene)."""
         r, stage = self.cfg.render, f"render/{self.split}"
         rejected: list[dict] = []
         render_s = 0.0
         for attempt in range(r.max_attempts):
-            rng = derive_rng(self.cfg.seed, stage, index, attempt)
-            seed = derive_seed(self.cfg.seed, stage, index, attempt)
+            rng = derive_rng(self.cfg.seed, stage, scene_id, attempt)
+            seed = derive_seed(self.cfg.seed, stage, scene_id, attempt)
             try:
                 s = self.sampler.sample(rng, seed)
             except BodyCoversCamera as exc:
                 rejected.append({"attempt": attempt, "reason": str(exc)})
                 continue
-            views = self.engine.render(s.scene, views=("HO",))
-            render_s += views["HO"].render_seconds
-            if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
-                rejected.append({"attempt": attempt, "reason": "hand_pixels"})
-                continue
-            views.update(self.engine.render(s.scene, views=("O",)))
-            render_s += views["O"].render_seconds
-            vis = visibility(views["HO"].labels, views["O"].labels)
-            reason = vis.reject_reason(r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
+            views, vis, reason, dt = self._filtered(s.scene, with_h=write)
+            render_s += dt
             if reason:
                 rejected.append({"attempt": attempt, "reason": reason})
                 continue
-            views.update(self.engine.render(s.scene, views=("H",)))
-            render_s += views["H"].render_seconds
-            self._write(index, attempt, seed, s, views, vis, rejected)
+            self._scene = (scene_id, attempt, seed, s)
+            if write:
+                self._write(index, attempt, seed, s, views, vis, rejected, scene_id=scene_id, view=0)
             return {"attempt": attempt, "rejected": rejected, "render_seconds": render_s}
         raise RejectedAll(f"sample {index}: all {r.max_attempts} attempts rejected "
                           f"({', '.join(x['reason'] for x in rejected[-5:])} ...)")
 
-    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected) -> None:
+    def _accepted_scene(self, scene_id: int) -> tuple[int, int, Any, float]:
+        """(attempt, seed, SampledScene, render seconds spent) of scene ``scene_id``'s accepted attempt:
+        the one this worker just rendered, else the one its first view's meta names, else found
+        again by the filter (the same, as sampling and rendering are deterministic)."""
+        render_s = 0.0
+        if self._scene is None or self._scene[0] != scene_id:
+            first = sample_paths(self.out, self.split, scene_id * self.cfg.render.views_per_scene)["meta"]
+            if first.is_file():
+                attempt = int(read_meta(first)["attempt"])
+                stage = f"render/{self.split}"
+                seed = derive_seed(self.cfg.seed, stage, scene_id, attempt)
+                self._scene = (scene_id, attempt, seed,
+                               self.sampler.sample(derive_rng(self.cfg.seed, stage, scene_id, attempt), seed))
+            else:
+                render_s = self._render_scene(scene_id * self.cfg.render.views_per_scene, scene_id,
+                                               write=False)["render_seconds"]
+        _, attempt, seed, s = self._scene
+        return attempt, seed, s, render_s
+
+    def _render_view(self, index: int, scene_id: int, view: int) -> dict[str, Any]:
+        """View ``view`` > 0 of scene ``scene_id``: new cameras on the accepted scene until one passes."""
+        from obman_gen.body import covers_camera
+        from obman_gen.hand.schema import ROOT_KEYPOINT
+        from render.views import body_vertices, camera_move, move_scene
+
+        r = self.cfg.render
+        attempt, seed, s0, render_s = self._accepted_scene(scene_id)
+        rejected: list[dict] = []
+        for cam_attempt in range(r.max_attempts):
+            rng = derive_rng(self.cfg.seed, f"render/{self.split}/view", scene_id, view, cam_attempt)
+            M = camera_move(rng, s0.hand_keypoints[ROOT_KEYPOINT], (r.z_min, r.z_max))
+            s = move_scene(s0, M, self.model.rest_joints[0])
+            body = body_vertices(s.scene)
+            if body is not None and covers_camera(body):
+                rejected.append({"attempt": cam_attempt, "reason": "body_covers_camera"})
+                continue
+            views, vis, reason, dt = self._filtered(s.scene)
+            render_s += dt
+            if reason:
+                rejected.append({"attempt": cam_attempt, "reason": reason})
+                continue
+            self._write(index, attempt, seed, s, views, vis, rejected, scene_id=scene_id, view=view,
+                        view_attempt=cam_attempt)
+            return {"attempt": cam_attempt, "rejected": rejected, "render_seconds": render_s}
+        raise RejectedAll(f"sample {index} (view {view} of scene {scene_id}): all {r.max_attempts} camera attempts "
+                          f"rejected ({', '.join(x['reason'] for x in rejected[-5:])} ...)")
+
+    def _object_model(self, obj_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(vertices, faces, surface points) of a written object model, as the dataset stores them."""
+        from obman_gen.safe_pickle import safe_load
+
+        key = str(obj_path)
+        if key not in self._object_files:
+            model = safe_load(obj_path.with_suffix(".pkl"))
+            pts = safe_load(obj_path.parent / "surface_points.pkl")
+            self._object_files[key] = (np.asarray(model["vertices"]), np.asarray(model["faces"]), np.asarray(pts))
+        return self._object_files[key]
+
+    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected, scene_id: int, view: int,
+               view_attempt: int | None = None) -> None:
         a = s.annotations
         rec = self.lib.record(a["object_id"])
         sample_id = object_sample_id(a["object_id"], rec)
@@ -121,4 +207,19 @@ class SampleRenderer:
                 **a["body_meta"],
             },
         )
+        meta.update(self._added_annotations(meta, obj_path, views, scene_id, view, view_attempt, s.obj_transform))
         write_sample(self.out, self.split, index, files, meta)
+
+    def _added_annotations(self, meta: dict, obj_path: Path, views, scene_id: int, view: int,
+                           view_attempt: int | None, obj_transform: np.ndarray) -> dict[str, Any]:
+        """What obman-gen adds to ObMan's keys (docs/dataset_format.md), from the stored values."""
+        verts, faces, pts = self._object_model(obj_path)
+        depth = np.where(np.isfinite(views["HO"].depth), views["HO"].depth, 0.0).astype(np.float32)  # as the EXR
+        extra = {**contact_annotations(meta, self.model.faces, verts, faces, pts),
+                 **image_annotations(meta, depth, views["HO"].labels, views["O"].labels),
+                 "scene_id": int(scene_id), "view_index": int(view),
+                 "views_per_scene": int(self.cfg.render.views_per_scene),
+                 "world_to_cam": np.asarray(obj_transform, np.float64)}
+        if view_attempt is not None:
+            extra["view_attempt"] = int(view_attempt)
+        return extra

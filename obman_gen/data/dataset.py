@@ -30,6 +30,7 @@ from obman_gen.data.errors import DatasetNotFoundError, ObManSampleError
 from obman_gen.data.index import MetaTable, list_file_ids, list_sample_ids
 from obman_gen.data.io import read_color, read_exr_channel
 from obman_gen.data.objects import ObjectStore
+from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
 from obman_gen.dataset.depth8 import decode_depth8
 
 MODES = {  # mode -> (image folder, segm/depth channel as cv2.imread returns it, EXR channel, depth-key prefix)
@@ -38,6 +39,8 @@ MODES = {  # mode -> (image folder, segm/depth channel as cv2.imread returns it,
     "obj": ("rgb_obj", 2, "O", "obj_"),
 }
 CROPS = ("none", "hand", "object")
+#: ``fields=`` groups of obman-gen's added annotations -> the meta keys they read (docs/dataset_format.md).
+FIELDS = {"contacts": CONTACT_KEYS, "visibility": VISIBILITY_KEYS, "boxes": BOX_KEYS, "views": VIEW_KEYS}
 HAND_LABELS = {"right": (22, 24), "left": (21, 23)}  # palm, fingers (SMPL+H part ids)
 OBJ_LABEL = 100
 CV_FROM_BLENDER = np.array([1.0, -1.0, -1.0], np.float32)  # diag(1,-1,-1), as a per-column factor
@@ -100,6 +103,9 @@ class ObManDataset(Dataset):
         center_jitter / scale_jitter: augmentation magnitudes (fractions of the crop side).
         transform: a callable applied to each sample dict after loading and the built-in crop /
             augmentation (torchvision style: ``transform(sample) -> sample``).
+        fields: obman-gen's added annotations to return, any of :data:`FIELDS`: 'contacts',
+            'visibility', 'boxes', 'views' (see :meth:`__getitem__`); a dataset without them (older,
+            or the original ObMan) raises ObManSampleError naming the missing key. Default: none.
 
     Batches: samples with ``return_obj_mesh`` differ in size, so use :attr:`collate_fn`
     (``DataLoader(ds, collate_fn=ds.collate_fn)``) or :meth:`loader`.
@@ -115,11 +121,16 @@ class ObManDataset(Dataset):
                  return_obj_mesh: bool = False, with_depth: bool = True, with_segm: bool = True,
                  segmented_depth: bool = False, preload_meta: bool = True,
                  center_jitter: float = 0.1, scale_jitter: float = 0.15,
-                 transform: Callable[[dict[str, Any]], dict[str, Any]] | None = None):
+                 transform: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+                 fields: tuple[str, ...] | list[str] = ()):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
         if crop not in CROPS:
             raise ValueError(f"crop must be one of {CROPS}, got {crop!r}")
+        unknown = [f for f in fields if f not in FIELDS]
+        if unknown:
+            raise ValueError(f"fields must be among {sorted(FIELDS)}, got {unknown}")
+        self.fields = tuple(fields)
         self.root, self.split, self.mode, self.crop = Path(root), split, mode, crop
         self.split_dir = self.root / split
         meta_dir = self.split_dir / "meta"
@@ -135,7 +146,8 @@ class ObManDataset(Dataset):
         self.image_dir, self.channel, self.exr_channel, self.depth_prefix = MODES[mode]
 
         self.ids = list_sample_ids(meta_dir)
-        self.table = MetaTable(meta_dir, self.ids, preload=preload_meta)
+        self.table = MetaTable(meta_dir, self.ids, preload=preload_meta,
+                               extra_keys=tuple(k for f in self.fields for k in FIELDS[f]))
         # One listdir decides which samples have the EXR extra (original datasets have none).
         exr_ids = list_file_ids(self.split_dir / "depth_exr", "exr") if use_exr_depth else np.zeros(0, np.int64)
         self.has_exr = np.isin(self.ids, exr_ids)
@@ -228,6 +240,12 @@ class ObManDataset(Dataset):
         obj_scale () float32; class_id, sample_id str; grasp_quality/epsilon/volume () (NaN if absent);
         index int (the file number); [obj_verts (N,3) m, obj_faces (M,3) int64 with return_obj_mesh].
         Mode 'hand' drops the object keys, mode 'obj' the hand keys.
+        ``fields`` add: 'contacts': hand_obj_dist (V,) float32 m (signed, negative inside the object),
+        hand_contact (V,) bool, [obj_points_hand_dist (P,) float32 m of the returned obj_points];
+        'visibility': joints_visibility (21,) int64 codes of the HO image (0 visible, 1 occluded by the
+        object, 2 by the body, 3 self-occluded, 4 out of frame), joints_in_frame (21,) bool (inside
+        the returned image); 'boxes': hand_box, obj_box, obj_box_amodal (4,) float32 x0,y0,x1,y1 px of
+        the returned image (NaN: empty); 'views': scene_id, view_index int, world_to_cam (4,4) float64.
         """
         n = len(self)
         if not -n <= k < n:
@@ -281,7 +299,33 @@ class ObManDataset(Dataset):
             self._hand_keys(out, meta, joints2d)
         if self.mode != "hand":
             self._object_keys(out, meta, sid)
+        self._added_keys(out, meta, sid, joints2d, M, out_hw)
         return self.transform(out) if self.transform is not None else out
+
+    def _added_keys(self, out: dict[str, Any], meta: dict[str, Any], sid: int, joints2d: np.ndarray,
+                    M: np.ndarray | None, out_hw: tuple[int, int]) -> None:
+        """The requested ``fields`` (see :meth:`__getitem__`); 2-D values follow the crop ``M``."""
+        if "contacts" in self.fields:
+            if self.mode != "obj":
+                out["hand_obj_dist"] = torch.from_numpy(meta["hand_obj_dist"].astype(np.float32))
+                out["hand_contact"] = torch.from_numpy(meta["hand_contact"].astype(bool))
+            if self.mode != "hand":  # the same draw as obj_points (stream 0), so they stay aligned
+                d = meta["obj_points_hand_dist"].astype(np.float32)
+                out["obj_points_hand_dist"] = torch.from_numpy(d[self.rng(sid, 0).integers(0, len(d), self.n_obj_points)])
+        if "visibility" in self.fields:
+            j = np.asarray(joints2d, np.float64)
+            inside = (j[:, 0] >= 0) & (j[:, 0] < out_hw[1]) & (j[:, 1] >= 0) & (j[:, 1] < out_hw[0])
+            out["joints_visibility"] = torch.from_numpy(meta["keypoint_visibility"].astype(np.int64))
+            out["joints_in_frame"] = torch.from_numpy(inside & meta["keypoint_in_frame"].astype(bool))
+        if "boxes" in self.fields:
+            for key in BOX_KEYS:
+                box = meta[key].astype(np.float64).reshape(2, 2)
+                if M is not None:  # crops scale and translate (no rotation): corners map to corners
+                    box = T.transform_points(M, box)
+                out[key] = torch.from_numpy(box.reshape(4).astype(np.float32))
+        if "views" in self.fields:
+            out["scene_id"], out["view_index"] = int(meta["scene_id"]), int(meta["view_index"])
+            out["world_to_cam"] = torch.from_numpy(meta["world_to_cam"].astype(np.float64))
 
     def loader(self, batch_size: int = 1, shuffle: bool = False, **kwargs: Any) -> DataLoader:
         """A ``torch.utils.data.DataLoader`` over this dataset with :attr:`collate_fn` (kwargs pass through)."""

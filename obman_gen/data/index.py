@@ -73,17 +73,24 @@ def _as_str(value: Any) -> str:
     return value.decode("latin1") if isinstance(value, bytes) else str(value)
 
 
-def parse_meta(meta: dict[str, Any], index: int, path: str | os.PathLike) -> dict[str, Any]:
+def parse_meta(meta: dict[str, Any], index: int, path: str | os.PathLike,
+               extra_keys: tuple[str, ...] = ()) -> dict[str, Any]:
     """Normalise one raw meta dict (ours or the original generator's) to fixed dtypes.
 
     Returns float32 arrays for ARRAY_FIELDS (``shape`` defaults to zeros; ``cam_intr``
     to NaNs, meaning "use the default K for the image size"), Python floats for
     FLOAT_FIELDS (grasp metrics default to NaN) and str for STR_FIELDS.
+    ``extra_keys``: obman-gen's added keys to keep too, as numpy arrays (missing ones are an error:
+    the dataset predates them or is the original ObMan).
     Raises ObManSampleError naming the key when a required key is missing or mis-shaped.
     """
     missing = [k for k in REQUIRED_META_KEYS if k not in meta]
     if missing:
         raise ObManSampleError.at(index, path, f"meta lacks keys {missing}")
+    missing = [k for k in extra_keys if k not in meta]
+    if missing:
+        raise ObManSampleError.at(index, path, f"meta lacks the added annotations {missing} (a dataset rendered "
+                                               f"before they existed, or the original ObMan): leave them out of fields=")
     out: dict[str, Any] = {}
     try:
         for name, (key, dtype, shape) in ARRAY_FIELDS.items():
@@ -104,6 +111,8 @@ def parse_meta(meta: dict[str, Any], index: int, path: str | os.PathLike) -> dic
             out[key] = float(meta[key]) if key in meta else float("nan")
         for key in STR_FIELDS:
             out[key] = _as_str(meta[key])
+        for key in extra_keys:
+            out[key] = np.asarray(meta[key])
     except (TypeError, ValueError) as exc:
         raise ObManSampleError.at(index, path, f"bad meta value ({exc})") from exc
     if out["side"] not in ("right", "left"):
@@ -120,14 +129,15 @@ class MetaTable:
     file read per sample).
     """
 
-    def __init__(self, meta_dir: Path, ids: np.ndarray, preload: bool = True):
+    def __init__(self, meta_dir: Path, ids: np.ndarray, preload: bool = True, extra_keys: tuple[str, ...] = ()):
         self.meta_dir = Path(meta_dir)
         self.ids = ids
         self.preload = preload
+        self.extra_keys = tuple(extra_keys)
         self._cols: dict[str, np.ndarray] = {}
         if preload:
             rows = [self._load(k) for k in range(len(ids))]
-            for name in (*ARRAY_FIELDS, *FLOAT_FIELDS, *STR_FIELDS):
+            for name in (*ARRAY_FIELDS, *FLOAT_FIELDS, *STR_FIELDS, *self.extra_keys):
                 self._cols[name] = _stack([r[name] for r in rows])
 
     def path(self, k: int) -> Path:
@@ -135,7 +145,7 @@ class MetaTable:
 
     def _load(self, k: int) -> dict[str, Any]:
         p = self.path(k)
-        return parse_meta(read_meta_file(p, int(self.ids[k])), int(self.ids[k]), p)
+        return parse_meta(read_meta_file(p, int(self.ids[k])), int(self.ids[k]), p, self.extra_keys)
 
     def __len__(self) -> int:
         return len(self.ids)

@@ -63,6 +63,8 @@ def dataset_settings(cfg, hands: dict[str, Any]) -> dict[str, Any]:
     from obman_gen.assets import asset_version
 
     render = {k: v for k, v in cfg.to_dict()["render"].items() if k not in EXECUTION_ONLY}
+    if render.get("views_per_scene") == 1:  # the default: cards of single-view datasets stay as they were
+        del render["views_per_scene"]
     embedded = uses_embedded_body(cfg) or any(m.source == "embedded" for m in hands.values())
     return {"seed": cfg.seed, "hand_side": cfg.hand.side,
             "hand_model_sha256": {side: m.sha256 for side, m in hands.items()},

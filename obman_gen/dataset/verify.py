@@ -6,7 +6,10 @@ meta keys; coords_2d equals the projection of coords_3d; label values allowed; 8
 decodes to the EXR depth within quantisation; visibility thresholds (hand pixels, object pixels,
 object visibility); the MANO pose
 reproduces verts_3d; the object model transforms into the camera (within a tolerance that
-grows as pixels get coarser). Per dataset: the card, and the files it records by sha256
+grows as pixels get coarser); where a sample has obman-gen's added annotations: contact maps
+agree with the meshes (recomputed exactly on a fixed subset of points), keypoint visibility
+and boxes agree with the depth and labels (recomputed in full), the view keys with the
+object pose. Per dataset: the card, and the files it records by sha256
 (hand model, resolved configuration). Per shard: completion record, settings, counts and
 checksums. Every file is checked and every bad one named; nothing aborts the run.
 Returns a list of problems (empty = valid).
@@ -157,6 +160,82 @@ def depth_segm_tolerance(width: int) -> float:
     return 0.01 * max(1.0, REFERENCE_WIDTH / max(width, 1))
 
 
+#: Contact maps are rechecked on every hand vertex in contact and every CONTACT_STRIDE-th other point.
+CONTACT_STRIDE = 8
+#: Recomputed contact distances may differ from the stored float32 ones by this much (m).
+CONTACT_TOL_M = 1e-5
+
+
+def _hand_faces(root: Path, side: str, hand=None, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a file cache
+    """(F,3) faces of the dataset's hand of ``side``: the given model's, else ``hand_model/``'s."""
+    if hand is not None and getattr(hand, "side", None) == side:
+        return np.asarray(hand.faces)
+    key = (str(root), side)
+    if key not in _cache:
+        from obman_gen.hand.mano_pkl import read_mano_pkl
+
+        d = root / "hand_model"
+        for cand in (d / f"EMBEDDED_{side.upper()}.pkl", d / f"MANO_{side.upper()}.pkl"):
+            if cand.is_file():
+                break
+        else:
+            ref = d / f"MANO_{side.upper()}.pkl.source.txt"
+            cand = Path(ref.read_text().splitlines()[0].strip())
+        _cache[key] = np.asarray(read_mano_pkl(cand)["f"], np.int64)
+    return _cache[key]
+
+
+def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np.ndarray, o: np.ndarray,
+                            depth_ho: np.ndarray | None, obj_v: np.ndarray, obj_f: np.ndarray, hand=None) -> list[str]:
+    """obman-gen's added keys (docs/dataset_format.md, "Added annotations") against the files they
+    derive from; keys a sample lacks (an older or original ObMan dataset) are not checked."""
+    from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VISIBILITY_KEYS, image_annotations, posed
+    from obman_gen.dataset.contacts import CONTACT_THRESHOLD_M, signed_distance
+
+    probs = []
+    if all(k in meta for k in CONTACT_KEYS):
+        hd = np.asarray(meta["hand_obj_dist"], np.float64)
+        od = np.asarray(meta["obj_points_hand_dist"], np.float64)
+        pts_path = root / Path(meta["obj_path"]).parent / "surface_points.pkl"
+        with _blame(pts_path):
+            pts = np.asarray(safe_load(pts_path), np.float64)
+        verts = np.asarray(meta["verts_3d"], np.float64)
+        if hd.shape != (len(verts),) or od.shape != (len(pts),):
+            return [f"{where}: contact maps of shapes {hd.shape}, {od.shape} for {len(verts)} hand vertices and "
+                    f"{len(pts)} surface points"]
+        if not np.array_equal(np.asarray(meta["hand_contact"], bool), hd < CONTACT_THRESHOLD_M):
+            probs.append(f"{where}: hand_contact is not hand_obj_dist < {CONTACT_THRESHOLD_M} m")
+        A = meta["affine_transform"]
+        pick = np.flatnonzero((hd < CONTACT_THRESHOLD_M) | (np.arange(len(hd)) % CONTACT_STRIDE == 0))
+        e = np.abs(signed_distance(verts[pick], posed(obj_v, A), obj_f) - hd[pick]).max()
+        if e > CONTACT_TOL_M:
+            probs.append(f"{where}: hand_obj_dist differs from the hand–object distance by up to {e * 1e3:.3f} mm")
+        pick = np.arange(0, len(pts), CONTACT_STRIDE)
+        e = np.abs(signed_distance(posed(pts[pick], A), verts, _hand_faces(root, meta["side"], hand)) - od[pick]).max()
+        if e > CONTACT_TOL_M:
+            probs.append(f"{where}: obj_points_hand_dist differs from the object–hand distance by up to "
+                         f"{e * 1e3:.3f} mm")
+    if depth_ho is not None and all(k in meta for k in VISIBILITY_KEYS + BOX_KEYS):
+        want = image_annotations(meta, depth_ho, ho, o)
+        for k in VISIBILITY_KEYS:
+            if not np.array_equal(np.asarray(meta[k]), want[k]):
+                bad = np.flatnonzero(np.asarray(meta[k]) != want[k]).tolist()
+                probs.append(f"{where}: {k} of keypoints {bad} disagrees with the HO depth and labels")
+        for k in BOX_KEYS:
+            if not np.array_equal(np.asarray(meta[k], np.float32), want[k], equal_nan=True):
+                probs.append(f"{where}: {k} {np.asarray(meta[k]).tolist()} is not the tight box of its labels "
+                             f"{want[k].tolist()}")
+    if "world_to_cam" in meta:
+        W = np.asarray(meta["world_to_cam"], np.float64)
+        s = float(meta["obj_scale"])
+        e = np.abs(W @ np.diag([s, s, s, 1.0]) - np.asarray(meta["affine_transform"], np.float64)).max()
+        rigid = np.abs(W[:3, :3] @ W[:3, :3].T - np.eye(3)).max()
+        if e > 1e-5 or rigid > 1e-6:
+            probs.append(f"{where}: world_to_cam is not the object pose of affine_transform (off by {e:.2e}, "
+                         f"orthogonality {rigid:.2e})")
+    return probs
+
+
 def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int = 100,
                   min_ratio: float = 0.4, expected: Expected | None = None) -> list[str]:
     expected = expected or Expected(min_hand=min_hand, min_ratio=min_ratio)
@@ -260,7 +339,9 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         return probs
     # The object model, moved by affine_transform, must project onto the object's pixels in O.
     with _blame(obj_pkl):
-        v = np.asarray(safe_load(obj_pkl)["vertices"], dtype=np.float64)
+        model = safe_load(obj_pkl)
+        v = np.asarray(model["vertices"], dtype=np.float64)
+        obj_f = np.asarray(model["faces"], np.int64)
     A = np.asarray(meta["affine_transform"], np.float64)
     cam = (v @ A[:3, :3].T + A[:3, 3]) * np.array([1.0, -1.0, -1.0])
     pix = cam @ K.T
@@ -273,6 +354,7 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     if on < 0.95:
         probs.append(f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
                      f"the object's pixels (within {r} px)")
+    probs += check_added_annotations(root, where, meta, ho, o, None if exr is None else exr["HO"], v, obj_f, hand)
     return probs
 
 
