@@ -4,7 +4,7 @@ next attempt seed until the sample passes the visibility filter.
 With ``render.views_per_scene`` K > 1, index i is view v = i % K of scene s = i // K. View 0 is
 what index s would be with K = 1 (scene attempts ``derive_rng(seed, "render/<split>", s, a)``);
 view v > 0 moves that accepted scene into another camera drawn from
-``derive_rng(seed, "render/<split>/view", s, v, a')``, resampling the camera (not the scene)
+``derive_rng(seed, "render/<split>/view", f"{s}/{v}", a')``, resampling the camera (not the scene)
 until the view passes the filter (:mod:`render.views`)."""
 from __future__ import annotations
 
@@ -146,7 +146,7 @@ class SampleRenderer:
         attempt, seed, s0, render_s = self._accepted_scene(scene_id)
         rejected: list[dict] = []
         for cam_attempt in range(r.max_attempts):
-            rng = derive_rng(self.cfg.seed, f"render/{self.split}/view", scene_id, view, cam_attempt)
+            rng = derive_rng(self.cfg.seed, f"render/{self.split}/view", f"{scene_id}/{view}", cam_attempt)
             M = camera_move(rng, s0.hand_keypoints[ROOT_KEYPOINT], (r.z_min, r.z_max))
             s = move_scene(s0, M, self.model.rest_joints[0])
             body = body_vertices(s.scene)
