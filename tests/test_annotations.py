@@ -179,3 +179,18 @@ def test_views_per_scene_must_divide_the_shard_and_single_view_plans_are_unchang
     assert "views_per_scene" not in plan_from_config(cfg)
     cfg4 = load_config(None, ["render.n_train=8", "render.shard_size=4", "render.views_per_scene=4"])
     assert plan_from_config(cfg4)["views_per_scene"] == 4
+
+
+def test_sign_is_right_just_off_the_surface_of_vertices_edges_and_faces():
+    """Points 0.1 mm in and out along the surface normal, at face centres, edge midpoints and
+    vertices (where the pseudonormal decides), agree with their side and the winding number."""
+    m = _bumpy_sphere(7)
+    e = m.edges_unique
+    sites = np.concatenate([m.triangles_center, m.vertices[e].mean(1), m.vertices])
+    normals = np.concatenate([m.face_normals, m.vertex_normals[e].mean(1), m.vertex_normals])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    for off in (1e-4, -1e-4):
+        p = sites + off * normals
+        d = signed_distance(p, m.vertices, m.faces)
+        assert np.all(np.sign(d) == np.sign(off))
+        assert np.all((winding_number(p[::25], m.vertices, m.faces) > 0.5) == (off < 0))

@@ -91,8 +91,6 @@ def test_a_view_rerendered_alone_is_the_same(multiview):
 
 
 def test_contact_map_matches_the_planners_contacts(planned_objects, tmp_path, hand_model):
-    from obman_gen.hand.schema import ROOT_KEYPOINT  # noqa: F401 - the hand model's parts come with it
-
     out = tmp_path / "k1"
     assert _render(_cfg(planned_objects, out, n=2)).rendered == 2
     for i in range(2):
@@ -104,8 +102,12 @@ def test_contact_map_matches_the_planners_contacts(planned_objects, tmp_path, ha
         names = list(hand_model.joint_names)
         for link, mm in zip(g["links_in_contact"], g["contact_distances_mm"]):
             part = d[hand_model.part_labels == names.index(link)]
-            # the planner measured the same skinned hand against the same mesh
-            assert part.min() == pytest.approx(mm / 1e3, abs=3e-4), link
+            # the planner measured the same skinned hand against the same mesh: each credited part's
+            # vertex nearest the surface (exact unsigned distance, signed), rounded to 1e-3 mm
+            k = np.argmin(np.abs(part))
+            assert part[k] == pytest.approx(mm / 1e3, abs=1e-5), link
+        if g["penetration_mm"] > 0:  # and its deepest vertex inside the object
+            assert d.min() == pytest.approx(-g["penetration_mm"] / 1e3, abs=1e-5)
         touching = np.isin(hand_model.part_labels, [names.index(x) for x in g["links_in_contact"]])
         assert m["hand_contact"].any() and np.median(d[~touching]) > 0.01
 
@@ -131,7 +133,9 @@ def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, 
     crop = ObManDataset(out, fields=("boxes",), crop="hand", image_size=64)[1]
     rows, cols = np.nonzero(crop["hand_mask"].numpy())
     bx = crop["hand_box"].numpy()
-    assert cols.min() >= np.floor(bx[0]) and cols.max() < np.ceil(bx[2]) + 1
+    # nearest warp: an output pixel is in the mask when its centre maps into a mask pixel of the source
+    assert cols.min() + 0.5 >= bx[0] - 1e-4 and cols.max() + 0.5 <= bx[2] + 1e-4
+    assert rows.min() + 0.5 >= bx[1] - 1e-4 and rows.max() + 0.5 <= bx[3] + 1e-4
     # a dataset without the added keys (older, or the original ObMan) loads and verifies
     old = tmp_path / "old"
     shutil.copytree(out, old)

@@ -3,8 +3,8 @@
 Every function is pure numpy (plus scipy's KD-tree for pruning), array in, array out. Points
 and vertices are metres in one frame (the samples use the Blender camera frame). Distances are
 exact Euclidean distances to the closest point of the triangle surface (not to the vertices);
-the sign is the generalised winding number's (Jacobson et al. 2013): negative inside, which is
-exact for closed meshes and degrades gracefully for open ones (MANO is open at the wrist).
+negative inside, the sign from the closest feature's angle-weighted pseudonormal (exact for the
+closed meshes the objects are; MANO, open at the wrist, gets the side of its nearest surface).
 """
 from __future__ import annotations
 
@@ -20,10 +20,15 @@ def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", x, y)
 
 
-def closest_point_weights(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+# Closest-feature regions of a triangle (a, b, c), as closest_point_weights returns them.
+FACE, EDGE_BC, EDGE_AC, EDGE_AB, VERT_C, VERT_B, VERT_A = range(7)
+
+
+def closest_point_weights(p: np.ndarray, a: np.ndarray, b: np.ndarray,
+                          c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weights (v, w), each (N,), of the closest point ``a + v (b − a) + w (c − a)`` of triangle
-    (a_i, b_i, c_i) to point p_i (all (N,3)); Ericson, Real-Time Collision Detection 5.1.5: the
-    Voronoi region of the point decides vertex, edge or face."""
+    (a_i, b_i, c_i) to point p_i (all (N,3)), and the (N,) region (FACE, EDGE_*, VERT_*) it lies in;
+    Ericson, Real-Time Collision Detection 5.1.5: the Voronoi region of the point decides."""
     ab, ac, ap = b - a, c - a, p - a
     d1, d2 = _dot(ab, ap), _dot(ac, ap)
     bp = p - b
@@ -39,49 +44,108 @@ def closest_point_weights(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
         t_bc = (d4 - d3) / np.where(e_bc != 0, e_bc, 1.0)
         t_ac = d2 / np.where(e_ac != 0, e_ac, 1.0)
         t_ab = d1 / np.where(e_ab != 0, e_ab, 1.0)
+    region = np.full(len(v), FACE, np.int8)
     # Later regions win: edges over the face, vertices over the edges (Ericson's tests, reversed).
     zero, one = np.zeros_like(v), np.ones_like(v)
-    for on, vv, ww in (((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - t_bc, t_bc),
-                       ((vb <= 0) & (d2 >= 0) & (d6 <= 0), zero, t_ac),
-                       ((vc <= 0) & (d1 >= 0) & (d3 <= 0), t_ab, zero),
-                       ((d6 >= 0) & (d5 <= d6), zero, one),
-                       ((d3 >= 0) & (d4 <= d3), one, zero),
-                       ((d1 <= 0) & (d2 <= 0), zero, zero)):
+    for code, on, vv, ww in ((EDGE_BC, (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - t_bc, t_bc),
+                             (EDGE_AC, (vb <= 0) & (d2 >= 0) & (d6 <= 0), zero, t_ac),
+                             (EDGE_AB, (vc <= 0) & (d1 >= 0) & (d3 <= 0), t_ab, zero),
+                             (VERT_C, (d6 >= 0) & (d5 <= d6), zero, one),
+                             (VERT_B, (d3 >= 0) & (d4 <= d3), one, zero),
+                             (VERT_A, (d1 <= 0) & (d2 <= 0), zero, zero)):
         v, w = np.where(on, vv, v), np.where(on, ww, w)
-    return v, w
+        region[on] = code
+    return v, w, region
 
 
 def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """(N,) exact distance of point p_i to triangle (a_i, b_i, c_i), all (N,3)."""
-    v, w = closest_point_weights(p, a, b, c)
+    v, w, _ = closest_point_weights(p, a, b, c)
     return np.linalg.norm(p - a - (b - a) * v[:, None] - (c - a) * w[:, None], axis=1)
 
 
-def unsigned_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(P,) exact distance (m) of each point to the triangle mesh (verts (V,3), faces (F,3)).
+def _closest(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per point: exact distance (P,), closest triangle (P,), its region (P,) and the closest point (P,3).
 
     Pruning is conservative: a triangle whose bounding ball (about its centroid) lies farther
     than the point's nearest mesh vertex is skipped; every other one is measured exactly.
     """
-    points = np.asarray(points, np.float64)
-    v = np.asarray(verts, np.float64)
-    tri = v[np.asarray(faces, np.int64)]  # (F,3,3)
+    tri = verts[faces]  # (F,3,3)
     cen = tri.mean(axis=1)
     rad = np.linalg.norm(tri - cen[:, None], axis=2).max(axis=1)
-    best = cKDTree(v).query(points)[0]  # the nearest vertex bounds the distance from above
-    step = max(1, _PAIR_CHUNK // max(len(tri), 1))
-    for s in range(0, len(points), step):
-        p = points[s:s + step]
-        lower = np.sqrt(((p[:, None, :] - cen[None]) ** 2).sum(-1)) - rad[None]  # (p,F)
-        pi, ti = np.nonzero(lower <= best[s:s + step, None] + 1e-12)
-        d = point_triangle_distance(p[pi], tri[ti, 0], tri[ti, 1], tri[ti, 2])
-        np.minimum.at(best, s + pi, d)
-    return best
+    upper = cKDTree(verts).query(points)[0]  # the nearest vertex bounds the distance from above
+    # Triangles whose centroid lies within upper + the largest radius, then each within its own.
+    cand = cKDTree(cen).query_ball_point(points, upper + rad.max() + 1e-9, return_sorted=False)
+    counts = np.fromiter(map(len, cand), np.int64, len(cand))
+    pi = np.repeat(np.arange(len(points)), counts)
+    ti = np.concatenate([np.asarray(c, np.int64) for c in cand]) if len(cand) else np.zeros(0, np.int64)
+    keep = np.linalg.norm(points[pi] - cen[ti], axis=1) <= upper[pi] + rad[ti] + 1e-9
+    pi, ti = pi[keep], ti[keep]  # every point keeps the triangles of its nearest vertex
+    dist, tri_of, region, closest = np.full(len(points), np.inf), np.zeros(len(points), np.int64), \
+        np.zeros(len(points), np.int8), np.zeros((len(points), 3))
+    for s in range(0, len(pi), _PAIR_CHUNK):
+        p_, t_ = pi[s:s + _PAIR_CHUNK], ti[s:s + _PAIR_CHUNK]
+        a, b, c = tri[t_, 0], tri[t_, 1], tri[t_, 2]
+        v, w, reg = closest_point_weights(points[p_], a, b, c)
+        q = a + (b - a) * v[:, None] + (c - a) * w[:, None]
+        d = np.linalg.norm(points[p_] - q, axis=1)
+        order = np.lexsort((d, p_))
+        first = order[np.r_[True, p_[order][1:] != p_[order][:-1]]]
+        k = p_[first]
+        better = d[first] < dist[k]  # a point's pairs may straddle two blocks
+        k, first = k[better], first[better]
+        dist[k], tri_of[k], region[k], closest[k] = d[first], t_[first], reg[first], q[first]
+    return dist, tri_of, region, closest
+
+
+def unsigned_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(P,) exact distance (m) of each point to the triangle mesh (verts (V,3), faces (F,3))."""
+    return _closest(np.asarray(points, np.float64), np.asarray(verts, np.float64), np.asarray(faces, np.int64))[0]
+
+
+def pseudonormals(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Angle-weighted pseudonormals (Bærentzen & Aanæs 2005): unit face normals (F,3), the normals of
+    each face's edges bc, ca, ab (F,3,3; the sum of the faces sharing the edge) and vertex normals (V,3)
+    (incident face normals weighted by the corner angles). Not normalised: only signs are taken."""
+    tri = verts[faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    fn = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    vn = np.zeros_like(verts)
+    for k in range(3):
+        e1, e2 = tri[:, (k + 1) % 3] - tri[:, k], tri[:, (k + 2) % 3] - tri[:, k]
+        cosang = _dot(e1, e2) / np.maximum(np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1), 1e-300)
+        np.add.at(vn, faces[:, k], fn * np.arccos(np.clip(cosang, -1, 1))[:, None])
+    edges = np.sort(np.stack([faces[:, [1, 2]], faces[:, [2, 0]], faces[:, [0, 1]]], axis=1), axis=2)  # bc, ca, ab
+    _, inv = np.unique(edges.reshape(-1, 2), axis=0, return_inverse=True)
+    en = np.zeros((inv.max() + 1, 3))
+    np.add.at(en, inv.reshape(-1), np.repeat(fn, 3, axis=0))
+    return fn, en[inv.reshape(-1)].reshape(-1, 3, 3), vn
+
+
+def signed_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(P,) exact distance (m) to the mesh surface, negative inside.
+
+    The sign is that of (point − closest point) · the closest feature's angle-weighted pseudonormal,
+    which is exact for closed, consistently wound (outward) meshes; on an open one (MANO's wrist)
+    it is the side of the nearest surface.
+    """
+    points, verts, faces = np.asarray(points, np.float64), np.asarray(verts, np.float64), np.asarray(faces, np.int64)
+    d, t, reg, q = _closest(points, verts, faces)
+    fn, en, vn = pseudonormals(verts, faces)
+    normal = fn[t].copy()
+    for code, edge in ((EDGE_BC, 0), (EDGE_AC, 1), (EDGE_AB, 2)):
+        on = reg == code
+        normal[on] = en[t[on], edge]
+    for code, corner in ((VERT_A, 0), (VERT_B, 1), (VERT_C, 2)):
+        on = reg == code
+        normal[on] = vn[faces[t[on], corner]]
+    return np.where(_dot(points - q, normal) < 0, -d, d)
 
 
 def winding_number(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(P,) generalised winding number of the mesh at each point: 1 inside, 0 outside a closed
-    mesh whose faces wind counter-clockwise seen from outside (Van Oosterom–Strackee solid angles)."""
+    mesh whose faces wind counter-clockwise seen from outside (Van Oosterom–Strackee solid angles).
+    O(P·F): a check of :func:`signed_distance`'s sign, not used by it."""
     points = np.asarray(points, np.float64)
     tri = np.asarray(verts, np.float64)[np.asarray(faces, np.int64)]
     T = [[tri[None, :, k, i] for i in range(3)] for k in range(3)]  # corner k, axis i: (1,F)
@@ -97,12 +161,6 @@ def winding_number(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> 
                + (bx * cx + by * cy + bz * cz) * la)
         out[s:s + step] = np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
     return out
-
-
-def signed_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(P,) exact distance (m) to the mesh surface, negative inside (winding number > 1/2)."""
-    d = unsigned_distance(points, verts, faces)
-    return np.where(winding_number(points, verts, faces) > 0.5, -d, d)
 
 
 def contact_maps(hand_verts: np.ndarray, hand_faces: np.ndarray, obj_verts: np.ndarray, obj_faces: np.ndarray,
