@@ -41,8 +41,15 @@ def rendered(planned, tmp_path_factory, hand_model):  # noqa: F811
 
 @pytest.fixture
 def ds(rendered, tmp_path) -> Path:
+    """A copy without obman-gen's added annotations (whose own checks, tested in
+    test_annotations_render.py, would also see most tampers here: a changed label moves a box)."""
+    from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
+
     dst = tmp_path / "ds"
     shutil.copytree(rendered, dst)
+    added = set(CONTACT_KEYS + VISIBILITY_KEYS + BOX_KEYS + VIEW_KEYS) | {"view_attempt"}
+    for i in range(N):
+        _edit_meta(dst, i, lambda meta: [meta.pop(k, None) for k in added])
     return dst
 
 
