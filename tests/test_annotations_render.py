@@ -20,12 +20,12 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 ADDED = CONTACT_KEYS + VISIBILITY_KEYS + BOX_KEYS + VIEW_KEYS
 
 
-def _cfg(root: Path, out: Path, n: int, views: int = 1):
+def _cfg(root: Path, out: Path, n: int, views: int = 1, extra: tuple[str, ...] = ()):
     return load_config(None, [
         f"paths.manifests_dir={json.dumps(str(root / 'manifests'))}", f"paths.out_dir={json.dumps(str(out))}",
         f"render.n_train={n}", "render.n_val=0", "render.n_test=0", f"render.shard_size={n}",
         "render.width=40", "render.height=40", "render.cycles_samples=1", "render.denoise=false",
-        "render.min_hand_pixels=10", "render.min_obj_pixels=10", f"render.views_per_scene={views}",
+        "render.min_hand_pixels=10", "render.min_obj_pixels=10", f"render.views_per_scene={views}", *extra,
     ])
 
 
@@ -66,9 +66,41 @@ def test_four_views_agree_in_world_coordinates(multiview, hand_model):
         np.testing.assert_allclose(m["hand_obj_dist"], ref["hand_obj_dist"], atol=1e-6)
         assert np.abs(m["world_to_cam"][:3, :3] - ref["world_to_cam"][:3, :3]).max() > 1e-2
         assert 0.5 <= m["z"] <= 0.8
+    # the embedded body, posed from each view's own parameters, is one body in the world
+    from obman_gen.assets import embedded_body
+
+    body = embedded_body()
+    posed = [_world(m, body.pose(m["body_pose"][None], m["body_root_rot"][None], m["body_root_trans"][None])[0][0])
+             for m in metas]
+    assert max(np.abs(p - posed[0]).max() for p in posed[1:]) < 1e-5  # float32 parameters
     segms = [np.asarray(__import__("cv2").imread(str(sample_paths(out, "train", i)["segm"]))) for i in range(4)]
     assert all((s[..., 0] == 100).any() for s in segms)
     assert len({s.tobytes() for s in segms}) == 4
+
+
+def test_smplh_views_keep_the_body_in_the_world(planned_objects, tmp_path, hand_model):
+    pytest.importorskip("smplx")
+    from obman_gen.assets import embedded_body
+    from obman_gen.body.smplh import load_smplh
+    from obman_gen.body.smplh_export import write_embedded_smplh
+
+    models = tmp_path / "smplh"
+    write_embedded_smplh(models, embedded_body(), hand_model, gender="female", hand_scale=1.04)
+    out = tmp_path / "smplh_views"
+    cfg = _cfg(planned_objects, out, n=2, views=2, extra=(f"paths.smplh_dir={json.dumps(str(models))}",))
+    assert _render(cfg).rendered == 2
+    assert verify_dataset(out, hand=hand_model).ok
+    body = load_smplh(models, "female")
+    metas = [read_meta(sample_paths(out, "train", i)["meta"]) for i in range(2)]
+    joints = []
+    for m in metas:  # each view's SMPL+H parameters pose the body its full_body_3d describes
+        o = body.pose(m["smplh_body_pose"], m["smplh_right_hand_pose"], m["smplh_global_orient"], m["smplh_transl"],
+                      mano_right_hand=False)
+        assert np.abs(o.joints[0, :22] - m["full_body_3d"]).max() < 1e-4
+        assert np.array_equal(m["pose"][:3], m["smplh_global_orient"]) and np.array_equal(m["trans"], m["smplh_transl"])
+        joints.append(_world(m, m["full_body_3d"]))
+        assert np.abs(_world(m, m["verts_3d"]) - _world(metas[0], metas[0]["verts_3d"])).max() < 1e-6
+    assert np.abs(joints[1] - joints[0]).max() < 1e-5
 
 
 def test_a_view_rerendered_alone_is_the_same(multiview):
