@@ -42,7 +42,8 @@ def measure(repeats: int = 3) -> dict:
     depth = rng.uniform(0.5, 0.8, (256, 256)).astype(np.float32)
     labels = rng.choice(np.array([0, 22, 24, 100], np.uint8), (256, 256))
     uv, xyz = rng.uniform(0, 256, (21, 2)), np.c_[rng.normal(size=(21, 2)) * 0.05, -rng.uniform(0.5, 0.8, 21)]
-    res["image_annotations_s"] = _best_of(lambda: (keypoint_visibility(uv, xyz, depth, labels, "right"),
+    res["image_annotations_s"] = _best_of(lambda: (keypoint_visibility(uv, xyz, depth, labels, "right", hand,
+                                                                       model.faces),
                                                    sample_boxes(labels, labels, "right")), repeats)
     return res
 

@@ -216,7 +216,7 @@ class SampleRenderer:
         verts, faces, pts = self._object_model(obj_path)
         depth = np.where(np.isfinite(views["HO"].depth), views["HO"].depth, 0.0).astype(np.float32)  # as the EXR
         extra = {**contact_annotations(meta, self.model.faces, verts, faces, pts),
-                 **image_annotations(meta, depth, views["HO"].labels, views["O"].labels),
+                 **image_annotations(meta, depth, views["HO"].labels, views["O"].labels, self.model.faces),
                  "scene_id": int(scene_id), "view_index": int(view),
                  "views_per_scene": int(self.cfg.render.views_per_scene),
                  "world_to_cam": np.asarray(obj_transform, np.float64)}

@@ -21,9 +21,10 @@ from obman_gen.dataset.keypoint_visibility import (
     OCCLUDED_OBJECT,
     OUT_OF_FRAME,
     SELF_OCCLUDED,
-    SURFACE_MARGIN_M,
+    SKIN_TOLERANCE_M,
     VISIBLE,
     keypoint_visibility,
+    own_skin_depth,
 )
 
 
@@ -82,26 +83,46 @@ def test_contact_maps_threshold_and_orientation():
     assert out["obj_points_hand_dist"][1] > 0.1
 
 
+def _box_at(centre, size) -> tuple[np.ndarray, np.ndarray]:
+    b = trimesh.creation.box(size)
+    return b.vertices + np.asarray(centre), np.asarray(b.faces)
+
+
+def test_own_skin_is_the_surface_crossed_nearest_the_keypoint():
+    z = 0.6
+    finger_v, finger_f = _box_at([0, 0, -z], (0.016, 0.016, 0.016))  # the keypoint's own finger
+    other_v, other_f = _box_at([0, 0, -z + 0.05], (0.016, 0.016, 0.016))  # another finger in front of it
+    v, f = np.concatenate([finger_v, other_v]), np.concatenate([finger_f, other_f + len(finger_v)])
+    # inside its finger; on the finger's front face (a fingertip facing the camera); on its back face
+    kp = np.array([[0, 0, -z], [0.001, 0.002, -z + 0.008], [0.001, 0.002, -z - 0.008]])
+    np.testing.assert_allclose(own_skin_depth(kp, v, f), [z - 0.008, z - 0.008, z - 0.008], atol=1e-9)
+    # with nothing in front, a keypoint on the front face is its own skin
+    assert own_skin_depth(np.array([[0, 0, -z + 0.058]]), v, f)[0] == pytest.approx(z - 0.058)
+
+
 def test_keypoint_visibility_cases():
     h = w = 8
     depth = np.zeros((h, w), np.float32)
     labels = np.zeros((h, w), np.uint8)
     z = 0.6
-    # columns: 0 background, 1 own skin just in front, 2 another finger far in front, 3 object in front,
+    hand_v, hand_f = _box_at([0, 0, -z], (0.016, 0.016, 0.016))  # every keypoint inside one finger
+    skin = z - 0.008
+    # columns: 0 background, 1 own skin, 2 another finger far in front, 3 object in front,
     # 4 forearm far in front, 5 object behind, 6 left-hand label (body) far in front
-    depth[0, :7] = [0, z - 0.008, z - 0.05, z - 0.004, z - 0.05, z + 0.05, z - 0.05]
+    depth[0, :7] = [0, skin, z - 0.05, z - 0.004, z - 0.05, z + 0.05, z - 0.05]
     labels[0, :7] = [0, 24, 22, 100, 5, 100, 23]
     uv = np.array([[c + 0.5, 0.5] for c in range(7)] + [[-0.5, 0.5], [8.2, 0.5], [2.5, 9.0]])
     xyz = np.tile([0.0, 0.0, -z], (len(uv), 1))
-    got = keypoint_visibility(uv, xyz, depth, labels, "right")
+    got = keypoint_visibility(uv, xyz, depth, labels, "right", hand_v, hand_f)
     assert got.tolist() == [VISIBLE, VISIBLE, SELF_OCCLUDED, OCCLUDED_OBJECT, OCCLUDED_BODY, VISIBLE,
                             OCCLUDED_BODY, OUT_OF_FRAME, OUT_OF_FRAME, OUT_OF_FRAME]
-    # the margin is what separates own skin from self-occlusion; a left hand's own labels are 21/23
-    depth[0, 1] = z - SURFACE_MARGIN_M - 1e-3
-    assert keypoint_visibility(uv[1:2], xyz[1:2], depth, labels, "right")[0] == SELF_OCCLUDED
-    assert keypoint_visibility(uv[6:7], xyz[6:7], depth, labels, "left")[0] == SELF_OCCLUDED
+    # the tolerance in front of the own skin separates it from self-occlusion; a left hand's labels are 21/23
+    for off, want in ((-SKIN_TOLERANCE_M - 1e-3, SELF_OCCLUDED), (-SKIN_TOLERANCE_M + 1e-3, VISIBLE)):
+        depth[0, 1] = skin + off
+        assert keypoint_visibility(uv[1:2], xyz[1:2], depth, labels, "right", hand_v, hand_f)[0] == want
+    assert keypoint_visibility(uv[6:7], xyz[6:7], depth, labels, "left", hand_v, hand_f)[0] == SELF_OCCLUDED
     # behind the camera counts as out of frame
-    assert keypoint_visibility(uv[:1], -xyz[:1], depth, labels, "right")[0] == OUT_OF_FRAME
+    assert keypoint_visibility(uv[:1], -xyz[:1], depth, labels, "right", hand_v, hand_f)[0] == OUT_OF_FRAME
 
 
 def test_boxes_are_tight_in_the_edge_convention():

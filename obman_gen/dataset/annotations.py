@@ -36,9 +36,10 @@ def contact_annotations(meta: dict[str, Any], hand_faces: np.ndarray, obj_verts:
 
 
 def image_annotations(meta: dict[str, Any], depth_ho: np.ndarray, labels_ho: np.ndarray,
-                      labels_o: np.ndarray) -> dict[str, np.ndarray]:
+                      labels_o: np.ndarray, hand_faces: np.ndarray) -> dict[str, np.ndarray]:
     """Keypoint visibility and boxes of a sample from its meta (``coords_2d``, ``coords_3d``,
-    ``side``), the HO depth (m) and the HO and O labels."""
-    code = keypoint_visibility(meta["coords_2d"], meta["coords_3d"], depth_ho, labels_ho, meta["side"])
+    ``verts_3d``, ``side``), the hand model's faces, the HO depth (m) and the HO and O labels."""
+    code = keypoint_visibility(meta["coords_2d"], meta["coords_3d"], depth_ho, labels_ho, meta["side"],
+                               meta["verts_3d"], hand_faces)
     return {"keypoint_visibility": code, "keypoint_in_frame": code != OUT_OF_FRAME,
             **sample_boxes(labels_ho, labels_o, meta["side"])}

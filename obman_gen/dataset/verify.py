@@ -216,7 +216,7 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
             probs.append(f"{where}: obj_points_hand_dist differs from the object–hand distance by up to "
                          f"{e * 1e3:.3f} mm")
     if depth_ho is not None and all(k in meta for k in VISIBILITY_KEYS + BOX_KEYS):
-        want = image_annotations(meta, depth_ho, ho, o)
+        want = image_annotations(meta, depth_ho, ho, o, _hand_faces(root, meta["side"], hand))
         for k in VISIBILITY_KEYS:
             if not np.array_equal(np.asarray(meta[k]), want[k]):
                 bad = np.flatnonzero(np.asarray(meta[k]) != want[k]).tolist()
