@@ -86,8 +86,8 @@ def move_scene(s: SampledScene, M: np.ndarray, rest_wrist: np.ndarray) -> Sample
     R = M[:3, :3]
     meshes = [dataclasses.replace(m, vertices=_move_points(m.vertices, M)) for m in s.scene.meshes]
     lit = s.scene.lighting
-    lighting = LightingSpec(sh_coeffs=rotate_sh(lit.sh_coeffs, R), strength=lit.strength,
-                            point_lights=[(_move_points(np.asarray(p)[None], M)[0], w, c) for p, w, c in lit.point_lights])
+    lights = [(_move_points(np.asarray(p)[None], M)[0], w, c) for p, w, c in lit.point_lights]
+    lighting = LightingSpec(sh_coeffs=rotate_sh(lit.sh_coeffs, R), strength=lit.strength, point_lights=lights)
     scene = SceneDescription(meshes=meshes, camera=s.scene.camera, lighting=lighting, background=s.scene.background,
                              seed=s.scene.seed, meta=dict(s.scene.meta))
     a = dict(s.annotations)

@@ -61,7 +61,8 @@ def test_four_views_agree_in_world_coordinates(multiview, hand_model):
         for key in ("verts_3d", "coords_3d"):
             assert np.abs(_world(m, m[key]) - _world(ref, ref[key])).max() < 1e-6, key
         A, A0 = np.asarray(m["affine_transform"], np.float64), np.asarray(ref["affine_transform"], np.float64)
-        assert np.abs(_world(m, pts @ A[:3, :3].T + A[:3, 3]) - _world(ref, pts @ A0[:3, :3].T + A0[:3, 3])).max() < 1e-6
+        obj, obj0 = pts @ A[:3, :3].T + A[:3, 3], pts @ A0[:3, :3].T + A0[:3, 3]
+        assert np.abs(_world(m, obj) - _world(ref, obj0)).max() < 1e-6
         # distances do not depend on the camera; the cameras do differ
         np.testing.assert_allclose(m["hand_obj_dist"], ref["hand_obj_dist"], atol=1e-6)
         assert np.abs(m["world_to_cam"][:3, :3] - ref["world_to_cam"][:3, :3]).max() > 1e-2
@@ -144,7 +145,7 @@ def test_contact_map_matches_the_planners_contacts(planned_objects, tmp_path, ha
         assert m["hand_contact"].any() and np.median(d[~touching]) > 0.01
 
 
-def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, tmp_path):
+def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, tmp_path, hand_model):
     from obman_gen.data.dataset import ObManDataset
     from obman_gen.data.errors import ObManSampleError
 
@@ -155,6 +156,11 @@ def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, 
     assert item["scene_id"] == 0 and item["view_index"] == 1
     assert item["hand_obj_dist"].shape == (778,) and item["hand_contact"].dtype.is_floating_point is False
     assert item["obj_points_hand_dist"].shape == (50,)
+    from obman_gen.dataset.contacts import signed_distance
+
+    # the distances returned are those of the object points returned beside them
+    d = signed_distance(item["obj_points"].numpy(), item["verts3d"].numpy(), hand_model.faces)
+    np.testing.assert_allclose(item["obj_points_hand_dist"].numpy(), d, atol=1e-5)
     np.testing.assert_array_equal(item["hand_box"].numpy(), meta["hand_box"])
     assert item["joints_visibility"].tolist() == meta["keypoint_visibility"].tolist()
     # boxes contain the masks the loader returns

@@ -311,7 +311,8 @@ class ObManDataset(Dataset):
                 out["hand_contact"] = torch.from_numpy(meta["hand_contact"].astype(bool))
             if self.mode != "hand":  # the same draw as obj_points (stream 0), so they stay aligned
                 d = meta["obj_points_hand_dist"].astype(np.float32)
-                out["obj_points_hand_dist"] = torch.from_numpy(d[self.rng(sid, 0).integers(0, len(d), self.n_obj_points)])
+                pick = self.rng(sid, 0).integers(0, len(d), self.n_obj_points)
+                out["obj_points_hand_dist"] = torch.from_numpy(d[pick])
         if "visibility" in self.fields:
             j = np.asarray(joints2d, np.float64)
             inside = (j[:, 0] >= 0) & (j[:, 0] < out_hw[1]) & (j[:, 1] >= 0) & (j[:, 1] < out_hw[0])
