@@ -77,7 +77,11 @@ def main() -> None:
     cats = sys.argv[2] if len(sys.argv) > 2 else "bottle,can,mug"
     with tempfile.TemporaryDirectory(prefix="ab_ref_") as tmp:
         other = Path(tmp) / "ref"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q", "--detach", str(other), ref], check=True)
+        made = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q", "--detach", str(other), ref],
+                              capture_output=True, text=True)
+        if made.returncode:  # not a git checkout, or no such revision: nothing to compare against
+            print(f"planner A/B skipped: cannot check out {ref!r} ({made.stderr.strip()[:200]})")
+            return
         try:
             here = _run_side(ROOT, cats)
             there = _run_side(other, cats)
