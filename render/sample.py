@@ -89,6 +89,7 @@ class SampleRenderer:
         self._pool: ThreadPoolExecutor | None = None
         self._ahead: tuple[int, Future] | None = None  # (index, its attempts being prepared)
         self._scene: tuple[int, int, int, Any] | None = None  # (scene id, attempt, seed, SampledScene) last accepted
+        self._no_scene: tuple[int, str] | None = None  # (scene id, why) of the last scene no attempt passed
         self._object_files: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def close(self) -> None:
@@ -202,8 +203,9 @@ class SampleRenderer:
             if write:
                 self._write(index, attempt, seed, s, views, vis, rejected, scene_id=scene_id, view=0)
             return {"attempt": attempt, "rejected": rejected, "render_seconds": render_s, "prepass_seconds": prepass_s}
-        raise RejectedAll(f"sample {index}: all {r.max_attempts} attempts rejected "
-                          f"({', '.join(x['reason'] for x in rejected[-5:])} ...)")
+        why = f"all {r.max_attempts} attempts rejected ({', '.join(x['reason'] for x in rejected[-5:])} ...)"
+        self._no_scene = (scene_id, why)  # the scene's other views fail at once, not after the same search
+        raise RejectedAll(f"sample {index}: {why}")
 
     def _accepted_scene(self, scene_id: int) -> tuple[int, int, Any, float]:
         """(attempt, seed, SampledScene, render seconds spent) of scene ``scene_id``'s accepted attempt:
@@ -219,6 +221,8 @@ class SampleRenderer:
                 with self._sampler_lock:
                     again = self.sampler.sample(derive_rng(self.cfg.seed, stage, scene_id, attempt), seed)
                 self._scene = (scene_id, attempt, seed, again)
+            elif self._no_scene is not None and self._no_scene[0] == scene_id:
+                raise RejectedAll(f"scene {scene_id} has no accepted attempt: {self._no_scene[1]}")
             else:
                 render_s = self._render_scene(scene_id * self.cfg.render.views_per_scene, scene_id,
                                                write=False)["render_seconds"]

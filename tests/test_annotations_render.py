@@ -209,3 +209,31 @@ def test_verify_catches_tampered_annotations(multiview, tmp_path):
     probs = verify_dataset(bad).problems
     for i, (key, _) in edits.items():
         assert any(f"train/{i:08d}" in p and key in p for p in probs), (key, probs)
+
+
+def test_views_of_a_scene_without_an_accepted_attempt_fail_at_once(planned_objects, tmp_path):
+    """View 0's search finds no scene (a hand-pixel threshold no 40 px frame meets): the scene's
+    later views fail with the reason, without path-tracing the same failing search again."""
+    from render.sample import RejectedAll, SampleRenderer
+
+    cfg = _cfg(planned_objects, tmp_path / "ds", n=2, views=2,
+               extra=("render.min_hand_pixels=100000", "render.max_attempts=2", "render.prepass=false",
+                      "render.body=false"))  # no body: every attempt reaches Cycles
+    r = SampleRenderer(cfg, "train")
+    calls = []
+    real = r.engine.render
+
+    def counted(scene, views):
+        calls.append(views)
+        return real(scene, views=views)
+
+    r.engine.render = counted
+    try:
+        with pytest.raises(RejectedAll, match="all 2 attempts rejected"):
+            r.render_index(0)
+        assert len(calls) == 2  # view 0 path-traced both attempts (HO only: the early hand check)
+        with pytest.raises(RejectedAll, match="scene 0 has no accepted attempt"):
+            r.render_index(1)
+        assert len(calls) == 2
+    finally:
+        r.close()
