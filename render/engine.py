@@ -62,6 +62,10 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
+#: srgb_to_linear of every uint8 level (the same values, looked up instead of computed per pixel).
+_SRGB_TO_LINEAR = srgb_to_linear(np.arange(256, dtype=np.float64) / 255.0)
+
+
 def composite(rgba_linear: np.ndarray, background: np.ndarray | None) -> np.ndarray:
     """Premultiplied linear RGBA (H,W,4) over an sRGB uint8 background (H,W,3) -> sRGB uint8 (H,W,3).
 
@@ -79,7 +83,8 @@ def composite(rgba_linear: np.ndarray, background: np.ndarray | None) -> np.ndar
             import cv2
 
             bg = cv2.resize(bg, (w, h), interpolation=cv2.INTER_AREA)
-        c = c + (1.0 - a) * srgb_to_linear(bg.astype(np.float64) / 255.0)
+        lin = _SRGB_TO_LINEAR[bg] if bg.dtype == np.uint8 else srgb_to_linear(bg.astype(np.float64) / 255.0)
+        c = c + (1.0 - a) * lin
     return np.rint(linear_to_srgb(c) * 255.0).astype(np.uint8)
 
 
@@ -172,6 +177,7 @@ class BlenderEngine:
         self.meshes = MeshCache(self.scene, prefix=f"{self.name}_")
         self.n_samples = 0
         self._closed = False
+        self._synced: tuple[SceneDescription, dict] | None = None  # the scene bpy holds now, its objects
 
     # -- scene sync ---------------------------------------------------------------------------
     def _sync(self, scene: SceneDescription) -> dict:
@@ -213,14 +219,21 @@ class BlenderEngine:
         return objects
 
     # -- rendering ----------------------------------------------------------------------------
-    def render(self, scene: SceneDescription, views=VIEWS) -> dict[str, RenderedView]:
-        """Render the requested views ('HO', 'H', 'O') of ``scene``; see :class:`RenderedView`."""
+    def render(self, scene: SceneDescription, views=VIEWS, resync: bool = True) -> dict[str, RenderedView]:
+        """Render the requested views ('HO', 'H', 'O') of ``scene``; see :class:`RenderedView`.
+
+        ``resync=False``: ``scene`` is the one the previous call rendered, unchanged since (more
+        views of it after a first look): bpy is not brought up to date again. A different scene
+        object is synced whatever ``resync`` says."""
         if self._closed:
             raise RuntimeError("this BlenderEngine was closed; create a new one")
         for v in views:
             if v not in HIDDEN_IN_VIEW:
                 raise ValueError(f"unknown view {v!r}; views are {tuple(HIDDEN_IN_VIEW)}")
-        objects = self._sync(scene)
+        if resync or self._synced is None or self._synced[0] is not scene:
+            self._synced = None  # a sync that fails half-way leaves bpy in no known state
+            self._synced = (scene, self._sync(scene))
+        objects = self._synced[1]
         if bpy.context.window is not None and bpy.context.window.scene != self.scene:
             bpy.context.window.scene = self.scene
         out = {}
@@ -257,6 +270,7 @@ class BlenderEngine:
         self.n_samples += 1
         if self.purge_every > 0 and self.n_samples % self.purge_every == 0:
             self.purge()
+            self._synced = None
         return out
 
     def purge(self) -> None:
@@ -268,6 +282,7 @@ class BlenderEngine:
         if self._closed:
             return
         self._closed = True
+        self._synced = None
         self.meshes.clear()
         self.materials.clear()
         self.lighting.remove()

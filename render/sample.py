@@ -160,12 +160,13 @@ class SampleRenderer:
         render_s = views["HO"].render_seconds
         if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
             return views, None, "hand_pixels", render_s
-        views.update(self.engine.render(scene, views=("O",)))
+        # the same scene, unchanged: bpy keeps it as HO left it
+        views.update(self.engine.render(scene, views=("O",), resync=False))
         render_s += views["O"].render_seconds
         vis = visibility(views["HO"].labels, views["O"].labels)
         reason = vis.reject_reason(r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
         if reason is None and with_h:
-            views.update(self.engine.render(scene, views=("H",)))
+            views.update(self.engine.render(scene, views=("H",), resync=False))
             render_s += views["H"].render_seconds
         return views, vis, reason, render_s
 

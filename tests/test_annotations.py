@@ -47,6 +47,25 @@ def test_unsigned_distance_is_the_brute_force_minimum_over_triangles():
     np.testing.assert_allclose(brute, trimesh.proximity.closest_point(m, p)[1], atol=1e-9)
 
 
+def test_unsigned_distance_exact_with_mixed_triangle_sizes():
+    """One large triangle over a fine sphere (the pruning goes by triangle radius class): points
+    whose nearest vertex is the sphere's but whose closest surface is the large triangle, a cap's
+    fan of long thin triangles, points near and far: still the brute-force minimum."""
+    fine = trimesh.creation.icosphere(3, radius=0.03)
+    fine.apply_translation([0.06, 0.06, -0.035])
+    big = trimesh.Trimesh([[-0.15, -0.1, 0.0], [0.15, -0.1, 0.0], [0.0, 0.2, 0.0]], [[0, 1, 2]], process=False)
+    cap = trimesh.creation.cylinder(radius=0.05, height=0.002, sections=24)  # 24 long triangles per face
+    cap.apply_translation([0.0, 0.0, 0.08])
+    m = trimesh.util.concatenate([fine, big, cap])
+    rng = np.random.default_rng(2)
+    above = np.array([0.06, 0.06, 0.01]) + rng.uniform(-0.01, 0.01, size=(30, 3)) * [1, 1, 0.3]
+    p = np.concatenate([above, rng.normal(size=(60, 3)) * 0.05, rng.normal(size=(20, 3)) * 0.3, m.vertices[:10]])
+    tri = m.vertices[m.faces]
+    P, T = np.repeat(p, len(tri), 0), np.tile(tri, (len(p), 1, 1))
+    brute = point_triangle_distance(P, T[:, 0], T[:, 1], T[:, 2]).reshape(len(p), -1).min(1)
+    np.testing.assert_allclose(unsigned_distance(p, m.vertices, m.faces), brute, atol=1e-12)
+
+
 def test_point_triangle_distance_regions():
     a, b, c = np.array([[0.0, 0, 0]]), np.array([[1.0, 0, 0]]), np.array([[0.0, 1, 0]])
     cases = {(0.2, 0.2, 0.5): 0.5, (-1, -1, 0): np.sqrt(2), (2, 0, 0): 1.0, (0.5, -1, 0): 1.0,

@@ -361,24 +361,41 @@ def test_pose_from_dofs_conventions(hand):
     np.testing.assert_allclose(dofs_from_pose(pose_from_dofs(dofs, A), A), dofs, atol=1e-9)
 
 
+#: MANO part of each finger's distal phalanx.
+DISTAL = {"index": 3, "middle": 6, "pinky": 9, "ring": 12, "thumb": 15}
+
+
+def distal_gap(m: dict, v: np.ndarray, a: str, b: str) -> float:
+    """Closest distance (m) between the skin of fingers a's and b's distal phalanges in posed vertices v (V,3).
+
+    The pads' contact, not the fingertip vertices': which vertex is "the tip" moves by an edge
+    length (5-7 mm) between builds of the surface, the contact does not."""
+    part = m["weights"].argmax(1)
+    A, B = v[part == DISTAL[a]], v[part == DISTAL[b]]
+    return float(np.linalg.norm(A[:, None] - B[None], axis=2).min())
+
+
 def test_pinch_brings_thumb_to_index(hand):
     d = hand["obman_gen"]["postures"]["pinch"]
     lim = hand["joint_limits"][1:]
     assert np.all(d >= lim[..., 0] - 1e-9) and np.all(d <= lim[..., 1] + 1e-9)
     v, _ = pose_hand(hand, posture(hand, "pinch"))
+    assert distal_gap(hand, v[0], "thumb", "index") < 0.005  # the pads touch (1.8-3.7 mm measured)
     tips = hand["tip_vertex_ids"]
-    assert np.linalg.norm(v[0, tips["thumb"]] - v[0, tips["index"]]) < 0.015
+    assert np.linalg.norm(v[0, tips["thumb"]] - v[0, tips["index"]]) < 0.025
     v0 = hand["v_template"]
-    assert np.linalg.norm(v0[tips["thumb"]] - v0[tips["index"]]) > 0.06  # and they start far apart
+    assert distal_gap(hand, v0, "thumb", "index") > 0.04  # and they start far apart
+    assert np.linalg.norm(v0[tips["thumb"]] - v0[tips["index"]]) > 0.06
 
 
 def test_thumb_reaches_middle_finger(hand):
-    tips = hand["tip_vertex_ids"]
     v, _ = pose_hand(hand, posture(hand, "pinch_middle"))
-    assert np.linalg.norm(v[0, tips["thumb"]] - v[0, tips["middle"]]) < 0.015
-    v, _ = pose_hand(hand, posture(hand, "tripod"))
-    assert np.linalg.norm(v[0, tips["thumb"]] - v[0, tips["middle"]]) < 0.035
-    assert np.linalg.norm(v[0, tips["thumb"]] - v[0, tips["index"]]) < 0.035
+    assert distal_gap(hand, v[0], "thumb", "middle") < 0.005
+    v, _ = pose_hand(hand, posture(hand, "tripod"))  # thumb pad between index and middle pads
+    assert distal_gap(hand, v[0], "thumb", "index") < 0.005
+    assert distal_gap(hand, v[0], "thumb", "middle") < 0.02
+    flat, _ = pose_hand(hand, posture(hand, "flat"))
+    assert distal_gap(hand, flat[0], "thumb", "middle") > 0.04
 
 
 def test_fist_closes_fingers_onto_palm(hand):

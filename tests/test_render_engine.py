@@ -132,6 +132,22 @@ def test_views_hide_roles(engine):
     assert all(v.render_seconds > 0 for v in out.values())
 
 
+def test_more_views_without_resync(engine):
+    """``resync=False`` renders the scene bpy holds (views after a first look, as the visibility
+    filter does) exactly as a full sync would; a different scene object is synced regardless."""
+    scene, _, _ = _labels_scene()
+    full = engine.render(scene, views=("HO", "O"))
+    engine.render(scene, views=("HO",))
+    more = engine.render(scene, views=("O",), resync=False)["O"]
+    np.testing.assert_array_equal(more.labels, full["O"].labels)
+    np.testing.assert_array_equal(more.rgb, full["O"].rgb)
+    moved, _, _ = _labels_scene()
+    moved.meshes[1].vertices = moved.meshes[1].vertices + np.array([0.05, 0.0, 0.0])  # the sphere, 5 cm right
+    shifted = engine.render(moved, views=("O",), resync=False)["O"]
+    cols = lambda lab: np.flatnonzero((lab == 100).any(axis=0))  # noqa: E731
+    assert cols(shifted.labels).mean() > cols(more.labels).mean() + 5  # 9 px at this size
+
+
 def test_projection_matches_camera_project(engine):
     """Off-centre principal point, non-square image: label centroids land on Camera.project."""
     cam = Camera(width=64, height=48, focal=100.0, cx=29.3, cy=21.6)

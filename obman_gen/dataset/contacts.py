@@ -8,6 +8,8 @@ closed meshes the objects are; MANO, open at the wrist, gets the side of its nea
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -64,38 +66,75 @@ def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.n
     return np.linalg.norm(p - a - (b - a) * v[:, None] - (c - a) * w[:, None], axis=1)
 
 
-def _closest(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Per point: exact distance (P,), closest triangle (P,), its region (P,) and the closest point (P,3).
-
-    Pruning is conservative: a triangle whose bounding ball (about its centroid) lies farther
-    than the point's nearest mesh vertex is skipped; every other one is measured exactly.
-    """
-    tri = verts[faces]  # (F,3,3)
-    cen = tri.mean(axis=1)
-    rad = np.linalg.norm(tri - cen[:, None], axis=2).max(axis=1)
-    upper = cKDTree(verts).query(points)[0]  # the nearest vertex bounds the distance from above
-    # Triangles whose centroid lies within upper + the largest radius, then each within its own.
-    cand = cKDTree(cen).query_ball_point(points, upper + rad.max() + 1e-9, return_sorted=False)
-    counts = np.fromiter(map(len, cand), np.int64, len(cand))
-    pi = np.repeat(np.arange(len(points)), counts)
-    ti = np.concatenate([np.asarray(c, np.int64) for c in cand]) if len(cand) else np.zeros(0, np.int64)
-    keep = np.linalg.norm(points[pi] - cen[ti], axis=1) <= upper[pi] + rad[ti] + 1e-9
-    pi, ti = pi[keep], ti[keep]  # every point keeps the triangles of its nearest vertex
-    dist, tri_of, region, closest = np.full(len(points), np.inf), np.zeros(len(points), np.int64), \
-        np.zeros(len(points), np.int8), np.zeros((len(points), 3))
+def _pairs_exact(points: np.ndarray, tri: np.ndarray, pi: np.ndarray, ti: np.ndarray,
+                 best: tuple[np.ndarray, ...]) -> None:
+    """Measure point–triangle pairs (pi, ti) exactly, in blocks, and keep each point's closest in
+    ``best`` = (dist, triangle, region, closest point), updated in place. ``pi`` is non-decreasing."""
+    dist, tri_of, region, closest = best
     for s in range(0, len(pi), _PAIR_CHUNK):
         p_, t_ = pi[s:s + _PAIR_CHUNK], ti[s:s + _PAIR_CHUNK]
         a, b, c = tri[t_, 0], tri[t_, 1], tri[t_, 2]
         v, w, reg = closest_point_weights(points[p_], a, b, c)
         q = a + (b - a) * v[:, None] + (c - a) * w[:, None]
         d = np.linalg.norm(points[p_] - q, axis=1)
-        order = np.lexsort((d, p_))
-        first = order[np.r_[True, p_[order][1:] != p_[order][:-1]]]
+        starts = np.flatnonzero(np.r_[True, p_[1:] != p_[:-1]])  # p_ runs are contiguous
+        seg_min = np.minimum.reduceat(d, starts)
+        owner = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(p_)]))
+        hit = np.flatnonzero(d == seg_min[owner])
+        first = hit[np.r_[True, owner[hit][1:] != owner[hit][:-1]]]  # the first minimum of each run
         k = p_[first]
-        better = d[first] < dist[k]  # a point's pairs may straddle two blocks
+        better = d[first] < dist[k]  # a point's pairs may straddle blocks or calls
         k, first = k[better], first[better]
         dist[k], tri_of[k], region[k], closest[k] = d[first], t_[first], reg[first], q[first]
-    return dist, tri_of, region, closest
+
+
+def _ball_pairs(tree: cKDTree, points: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(point, item) index pairs of the tree's items within ``radius`` (P,) of each point, point-major."""
+    cand = tree.query_ball_point(points, radius, return_sorted=False)
+    counts = np.fromiter(map(len, cand), np.int64, len(cand))
+    pi = np.repeat(np.arange(len(points)), counts)
+    ti = np.fromiter(itertools.chain.from_iterable(cand), np.int64, int(counts.sum()))
+    return pi, ti
+
+
+def _closest(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Per point: exact distance (P,), closest triangle (P,), its region (P,) and the closest point (P,3).
+
+    Pruning is conservative. The triangles around each point's nearest vertex are measured first:
+    their closest distance bounds the answer from above. A triangle whose bounding ball (about its
+    centroid) lies farther than that bound is skipped; every other one is measured exactly. The
+    ball queries go by classes of triangle radius, so one large triangle (a cap's fan) does not
+    widen every point's query.
+    """
+    tri = verts[faces]  # (F,3,3)
+    cen = tri.mean(axis=1)
+    rad = np.linalg.norm(tri - cen[:, None], axis=2).max(axis=1)
+    n = len(points)
+    best = (np.full(n, np.inf), np.zeros(n, np.int64), np.zeros(n, np.int8), np.zeros((n, 3)))
+    if n == 0 or len(faces) == 0:
+        return best
+    nearest = cKDTree(verts).query(points)[1]
+    # the one-ring of every vertex, CSR: ring_faces[ring_start[v]:ring_start[v + 1]]
+    corner_vert = faces.reshape(-1)
+    order = np.argsort(corner_vert, kind="stable")
+    ring_faces = order // 3
+    ring_start = np.searchsorted(corner_vert[order], np.arange(len(verts) + 1))
+    lo, counts = ring_start[nearest], ring_start[nearest + 1] - ring_start[nearest]
+    pi = np.repeat(np.arange(n), counts)
+    within = np.arange(len(pi)) - np.repeat(np.cumsum(counts) - counts, counts)  # 0, 1, ... per point
+    ti = ring_faces[np.repeat(lo, counts) + within]
+    _pairs_exact(points, tri, pi, ti, best)
+    upper = best[0]
+    # radius classes: quartiles of the radius, the largest triangles on their own
+    edges = np.unique(np.quantile(rad, [0.0, 0.5, 0.9, 0.99, 1.0]))
+    cls = np.clip(np.searchsorted(edges, rad, side="left"), 1, len(edges) - 1)
+    for k in np.unique(cls):
+        members = np.flatnonzero(cls == k)
+        pi, local = _ball_pairs(cKDTree(cen[members]), points, upper + rad[members].max() + 1e-9)
+        ti = members[local]
+        keep = np.linalg.norm(points[pi] - cen[ti], axis=1) <= upper[pi] + rad[ti] + 1e-9
+        _pairs_exact(points, tri, pi[keep], ti[keep], best)
+    return best
 
 
 def unsigned_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
