@@ -18,13 +18,12 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import trimesh
 from scipy.spatial.transform import Rotation
 
 from grasp_planner.grasp_file import GraspFileDamaged, GraspFileError, check_compatible, grasp_path, read_grasp_file
 from obman_gen.hand.model import HandModel
 from obman_gen.hand.schema import ROOT_KEYPOINT
-from obman_gen.objects.library import ObjectLibrary
+from obman_gen.objects.library import ObjectLibrary, ObjectMesh
 from obman_gen.scene import (
     LABEL_LEFT_FINGERS,
     LABEL_LEFT_HAND,
@@ -115,7 +114,7 @@ _HINT = {  # material_hint -> (roughness range, metallic, transmission)
 }
 
 
-def object_materials(rng: np.random.Generator, mesh: trimesh.Trimesh) -> tuple[list[MaterialSpec], np.ndarray | None]:
+def object_materials(rng: np.random.Generator, mesh: ObjectMesh) -> tuple[list[MaterialSpec], np.ndarray | None]:
     """One material per object part (procedural part ids) with colours by material hint."""
     hint = str(mesh.metadata.get("material_hint", "plastic"))
     parts = mesh.metadata.get("part_ids")
@@ -158,11 +157,11 @@ class SceneSampler:
 
             self.body = BodyPlacer(model, texture_size=texture_size, mocap=mocap, split=split,
                                    textures_dir=body_textures_dir)
-        self._load = lru_cache(maxsize=32)(self.lib.load)
+        self._load = lru_cache(maxsize=32)(self.lib.load_arrays)
         # Hand faces split into palm (the wrist part) and fingers for the labels.
         self._finger_face = (model.part_labels[model.faces] != 0).sum(1) >= 2
 
-    def load_mesh(self, object_id: str) -> trimesh.Trimesh:
+    def load_mesh(self, object_id: str) -> ObjectMesh:
         """The manifest mesh of ``object_id`` (cached per worker; do not modify it)."""
         return self._load(object_id)
 

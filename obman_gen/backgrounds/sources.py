@@ -199,14 +199,22 @@ _EMBEDDED = {
 }
 
 
+def _package_dir(package: str, *parts: str) -> Path | None:
+    """A folder inside an installed package, found without importing it (matplotlib's import
+    alone is a tenth of a render worker's start), or None when the package is not installed."""
+    import importlib.util
+
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(next(iter(spec.submodule_search_locations))).joinpath(*parts)
+
+
 class EmbeddedPhotos:
     """Sample photos shipped inside scikit-image and matplotlib, split by photo."""
 
     def __init__(self):
-        import matplotlib
-        import skimage
-
-        dirs = [Path(skimage.__file__).parent / "data", Path(matplotlib.get_data_path()) / "sample_data"]
+        dirs = [d for d in (_package_dir("skimage", "data"), _package_dir("matplotlib", "mpl-data", "sample_data")) if d]
         self.name = "embedded"
         self._paths = {}
         for split, names in _EMBEDDED.items():

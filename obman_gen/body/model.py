@@ -17,7 +17,6 @@ import numpy as np
 
 from ..seeding import derive_rng
 from . import rig
-from .mesh import extract_mesh
 from .regions import GARMENTS, Outfit, face_garments, face_labels, face_mask, face_regions, garment_fields, vertex_labels
 from .shape import BodyShapeParams, BodySDF
 from .skeleton import BODY_PART_LABELS, DESIGN_HAND_LENGTH, GROUND_Y, HEAD_TOP_Y, J, JOINT_NAMES, PARENTS
@@ -157,6 +156,8 @@ def build_embedded_body(seed: int = 0, hand=None, spacing: float = 0.006, detail
         params, outfit = BodyShapeParams.sample(rng, scale), Outfit.sample(rng)
     else:
         params, outfit = BodyShapeParams(scale=scale), Outfit()
+    from .mesh import extract_mesh  # marching cubes: a build's, not a render worker's import
+
     wrist = measure_wrist_profile(hand.v_template - hand.rest_joints[0], hand.faces)
     field_ = BodySDF(params, wrist)
     joints = field_.joints

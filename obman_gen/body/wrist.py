@@ -20,10 +20,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import trimesh
 
 from ..hand.embedded.sdf import smax
+
+if TYPE_CHECKING:  # trimesh only where the profile is measured (a body build), not where it is used
+    import trimesh
 
 #: The forearm's seam section is this much (m) inside the hand's, so the hand covers the join.
 SHRINK = 0.0003
@@ -75,6 +79,8 @@ def _periodic(table: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 def _section_segments(mesh: trimesh.Trimesh, x: float) -> np.ndarray:
     """(S,2,2) the mesh's section at plane x as 2D (y,z) segments."""
+    import trimesh
+
     seg = trimesh.intersections.mesh_plane(mesh, plane_normal=[1.0, 0.0, 0.0], plane_origin=[x, 0.0, 0.0])
     return np.asarray(seg).reshape(-1, 2, 3)[:, :, 1:]
 
@@ -133,6 +139,8 @@ def measure_wrist_profile(hand_verts: np.ndarray, hand_faces: np.ndarray, x_seam
         hand_verts: (V,3) rest vertices in the hand frame (wrist at origin, forearm along +x).
         hand_faces: (F,3).
     """
+    import trimesh
+
     mesh = trimesh.Trimesh(hand_verts, hand_faces, process=False)
     if x_seam is None:
         x_seam = find_seam(mesh)

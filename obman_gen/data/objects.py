@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from obman_gen.data.errors import ObManSampleError
+from obman_gen.objects.surface import sample_surface
 from obman_gen.safe_pickle import safe_load
 
 
@@ -37,21 +38,6 @@ def read_obj_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     v = np.asarray(verts, dtype=np.float32).reshape(-1, 3)
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     return v, f
-
-
-def sample_surface(verts: np.ndarray, faces: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """(n,3) area-weighted random points on a triangle mesh (fallback when surface_points.pkl is absent)."""
-    rng = np.random.default_rng(seed)
-    tri = verts[faces].astype(np.float64)
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    if area.sum() <= 0:
-        return verts[rng.integers(0, len(verts), n)].astype(np.float32)
-    k = rng.choice(len(faces), n, p=area / area.sum())
-    u, v = rng.random((2, n))
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    t = tri[k]
-    return (t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])).astype(np.float32)
 
 
 def filter_outliers(points: np.ndarray) -> np.ndarray:

@@ -85,17 +85,15 @@ def write_object_model(root: str | os.PathLike, class_id: str, sample_id: str, v
     obj_path = d / "model_normalized.obj"
     if (d / "surface_points.pkl").is_file() and obj_path.is_file():
         return obj_path
-    import trimesh
-
+    from obman_gen.objects.surface import sample_surface
     from obman_gen.seeding import derive_seed
 
     v = np.asarray(vertices_metric, dtype=np.float64) / obj_scale
     write_obj(obj_path, v, faces, vt, ft)
     write_pickle(d / "model_normalized.pkl", {"vertices": np.asarray(v, np.float32).view(np.ndarray),
                                               "faces": np.asarray(faces, np.int32).view(np.ndarray)})
-    pts, _ = trimesh.sample.sample_surface(trimesh.Trimesh(v, faces, process=False), n_surface_points,
-                                           seed=derive_seed(seed, "surface_points", f"{class_id}/{sample_id}") % 2**31)
-    # A plain ndarray (trimesh returns a TrackedArray, which would make readers need trimesh).
+    pts = sample_surface(v, np.asarray(faces, np.int64), n_surface_points,
+                         derive_seed(seed, "surface_points", f"{class_id}/{sample_id}") % 2**31)
     write_pickle(d / "surface_points.pkl", np.asarray(pts, dtype=np.float32).view(np.ndarray))
     return obj_path
 

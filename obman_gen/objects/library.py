@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
-import trimesh
 
 from obman_gen.errors import UserError
+
+if TYPE_CHECKING:
+    import trimesh
 
 HEADER_KEY = "_manifest"
 
@@ -34,6 +37,21 @@ class UnknownObjectError(UserError, KeyError):
 
     def __str__(self) -> str:  # KeyError would print the message's repr
         return str(self.args[0])
+
+
+@dataclass
+class ObjectMesh:
+    """A manifest mesh as plain arrays: what the renderer needs, without trimesh (a render worker
+    never imports it: 0.6 s of its start). Metres; ``metadata`` as :meth:`ObjectLibrary.load`."""
+
+    vertices: np.ndarray  # (V,3) float64
+    faces: np.ndarray  # (F,3) int64
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def extents(self) -> np.ndarray:
+        """(3,) size of the axis-aligned bounding box (m)."""
+        return np.ptp(self.vertices, axis=0)
 
 
 def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -152,14 +170,22 @@ class ObjectLibrary:
         so the surface stays watertight), ``texture`` (absolute path or None) and,
         for procedural objects, ``part_ids`` (F,) and ``part_names``.
         """
+        import trimesh
+
+        arrays = self.load_arrays(object_id)
+        mesh = trimesh.Trimesh(arrays.vertices, arrays.faces, process=False)
+        mesh.metadata = arrays.metadata
+        return mesh
+
+    def load_arrays(self, object_id: str) -> ObjectMesh:
+        """:meth:`load` as an :class:`ObjectMesh` (the same arrays and metadata, no trimesh)."""
         rec = self.record(object_id)
         path = self.mesh_path(object_id)
         if not path.is_file():
             raise FileNotFoundError(f"mesh {path} of object {object_id!r} is missing: re-run `obman-gen assets`")
         vertices, faces, vt, ft = read_obj(path)
-        mesh = trimesh.Trimesh(vertices, faces, process=False)
         texture = rec.get("texture")
-        mesh.metadata = {
+        metadata: dict[str, Any] = {
             "id": object_id,
             "category": rec["category"],
             "source": rec["source"],
@@ -167,8 +193,8 @@ class ObjectLibrary:
             "material_hint": rec.get("material_hint"),
         }
         if vt is not None:
-            mesh.metadata["vt"], mesh.metadata["ft"] = vt, ft
+            metadata["vt"], metadata["ft"] = vt, ft
         if rec.get("parts"):
-            mesh.metadata["part_ids"] = np.load(self.mesh_dir / rec["parts"], allow_pickle=False).astype(np.int64)
-            mesh.metadata["part_names"] = rec.get("part_names")
-        return mesh
+            metadata["part_ids"] = np.load(self.mesh_dir / rec["parts"], allow_pickle=False).astype(np.int64)
+            metadata["part_names"] = rec.get("part_names")
+        return ObjectMesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64), metadata)

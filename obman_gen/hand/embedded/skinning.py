@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from ..schema import N_JOINTS
 from .skeleton import FINGER_JOINTS, Skeleton
@@ -120,6 +119,8 @@ def smooth_weights(W: np.ndarray, faces: np.ndarray, chain: np.ndarray, iters: i
                    alpha: float = 0.5) -> np.ndarray:
     """Laplacian smoothing over the mesh graph near chain seams only (two rings around any
     edge joining vertices of different chains); rows stay non-negative and sum to 1."""
+    import trimesh  # a build's import: the body's skinning helpers are read by render workers too
+
     mesh = trimesh.Trimesh(np.zeros((len(W), 3)), faces, process=False)
     edges = mesh.edges_unique
     deg = np.bincount(edges.ravel(), minlength=len(W)).astype(float)
