@@ -223,9 +223,9 @@ def test_views_of_a_scene_without_an_accepted_attempt_fail_at_once(planned_objec
     calls = []
     real = r.engine.render
 
-    def counted(scene, views):
+    def counted(scene, views, **kw):
         calls.append(views)
-        return real(scene, views=views)
+        return real(scene, views=views, **kw)
 
     r.engine.render = counted
     try:

@@ -33,9 +33,9 @@ def _spied(cfg):
     calls: list[tuple[str, ...]] = []
     real = r.engine.render
 
-    def render(scene, views):
+    def render(scene, views, **kw):
         calls.append(tuple(views))
-        return real(scene, views=views)
+        return real(scene, views=views, **kw)
 
     r.engine.render = render
     return r, calls
