@@ -20,7 +20,7 @@ import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -136,9 +136,14 @@ class SampleRenderer:
         if view or (self._ahead is not None and self._ahead[0] == scene_id):
             return
         self._ahead_take(None)
+        self._ahead = (scene_id, self._background().submit(self._prepare_until_pass, scene_id))
+
+    def _background(self) -> ThreadPoolExecutor:
+        """The worker's background threads: the next index's attempts, and the annotations of an
+        accepted scene, both while Cycles renders (its calls release the GIL)."""
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="obman-prepare")
-        self._ahead = (scene_id, self._pool.submit(self._prepare_until_pass, scene_id))
+            self._pool = ThreadPoolExecutor(2, thread_name_prefix="obman-prepare")
+        return self._pool
 
     def _ahead_take(self, scene_id: int | None) -> list[Prepared]:
         """The attempts prepared ahead for ``scene_id`` (its sampling errors re-raised), or [] (those
@@ -152,23 +157,28 @@ class SampleRenderer:
             return []
         return ahead[1].result()
 
-    def _filtered(self, scene, with_h: bool = True) -> tuple[dict, Any, str | None, float]:
+    def _filtered(self, scene, with_h: bool = True,
+                  before_h: Callable[[dict, Any], Future] | None = None) -> tuple[dict, Any, str | None, float, Any]:
         """Render HO (and O, and H when ``with_h``) of ``scene`` through the visibility filter:
-        (views, visibility, rejection reason or None, render seconds)."""
+        (views, visibility, rejection reason or None, render seconds, pending). ``before_h(views,
+        visibility)`` is called once HO and O passed, just before the H render: the work it starts
+        (returned as ``pending``) overlaps that render."""
         r = self.cfg.render
         views = self.engine.render(scene, views=("HO",))
         render_s = views["HO"].render_seconds
         if hand_pixels(views["HO"].labels) < r.min_hand_pixels:
-            return views, None, "hand_pixels", render_s
+            return views, None, "hand_pixels", render_s, None
         # the same scene, unchanged: bpy keeps it as HO left it
         views.update(self.engine.render(scene, views=("O",), resync=False))
         render_s += views["O"].render_seconds
         vis = visibility(views["HO"].labels, views["O"].labels)
         reason = vis.reject_reason(r.min_hand_pixels, r.min_obj_pixels, r.min_obj_visibility)
+        pending = None
         if reason is None and with_h:
+            pending = before_h(dict(views), vis) if before_h is not None else None
             views.update(self.engine.render(scene, views=("H",), resync=False))
             render_s += views["H"].render_seconds
-        return views, vis, reason, render_s
+        return views, vis, reason, render_s, pending
 
     def render_index(self, index: int, prefetch: int | None = None) -> dict[str, Any]:
         """Render sample ``index``; ``prefetch``: the index rendered next, whose attempts are then
@@ -195,14 +205,15 @@ class SampleRenderer:
             s, seed = p.scene, p.seed
             if prefetch is not None:
                 self._ahead_start(prefetch)
-            views, vis, reason, dt = self._filtered(s.scene, with_h=write)
+            early = (lambda v, vis_, s=s: self._annotate(v, vis_, s, scene_id, 0, None)) if write else None
+            views, vis, reason, dt, pending = self._filtered(s.scene, with_h=write, before_h=early)
             render_s += dt
             if reason:
                 rejected.append({"attempt": attempt, "reason": reason, "by": "cycles"})
                 continue
             self._scene = (scene_id, attempt, seed, s)
             if write:
-                self._write(index, attempt, seed, s, views, vis, rejected, scene_id=scene_id, view=0)
+                self._write(index, attempt, seed, s, views, vis, rejected, pending)
             return {"attempt": attempt, "rejected": rejected, "render_seconds": render_s, "prepass_seconds": prepass_s}
         why = f"all {r.max_attempts} attempts rejected ({', '.join(x['reason'] for x in rejected[-5:])} ...)"
         self._no_scene = (scene_id, why)  # the scene's other views fail at once, not after the same search
@@ -247,13 +258,13 @@ class SampleRenderer:
             if body is not None and covers_camera(body):
                 rejected.append({"attempt": cam_attempt, "reason": "body_covers_camera", "by": "sampler"})
                 continue
-            views, vis, reason, dt = self._filtered(s.scene)
+            views, vis, reason, dt, pending = self._filtered(
+                s.scene, before_h=lambda v, vis_, s=s, a=cam_attempt: self._annotate(v, vis_, s, scene_id, view, a))
             render_s += dt
             if reason:
                 rejected.append({"attempt": cam_attempt, "reason": reason, "by": "cycles"})
                 continue
-            self._write(index, attempt, seed, s, views, vis, rejected, scene_id=scene_id, view=view,
-                        view_attempt=cam_attempt)
+            self._write(index, attempt, seed, s, views, vis, rejected, pending)
             return {"attempt": cam_attempt, "rejected": rejected, "render_seconds": render_s}
         raise RejectedAll(f"sample {index} (view {view} of scene {scene_id}): all {r.max_attempts} camera attempts "
                           f"rejected ({', '.join(x['reason'] for x in rejected[-5:])} ...)")
@@ -269,40 +280,61 @@ class SampleRenderer:
             self._object_files[key] = (np.asarray(model["vertices"]), np.asarray(model["faces"]), np.asarray(pts))
         return self._object_files[key]
 
-    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected, scene_id: int, view: int,
-               view_attempt: int | None = None) -> None:
-        a = s.annotations
-        rec = self.lib.record(a["object_id"])
-        sample_id = object_sample_id(a["object_id"], rec)
-        mesh = self.sampler.load_mesh(a["object_id"])  # the sampler's cached copy: no second OBJ parse
+    def _object_context(self, s) -> tuple[dict, str, str, float, Path]:
+        """(record, sample id, class id, obj_scale, model path) of a sampled scene's object; its
+        ``model_normalized`` files are written the first time (idempotent)."""
+        object_id = s.annotations["object_id"]
+        rec = self.lib.record(object_id)
+        sample_id = object_sample_id(object_id, rec)
+        mesh = self.sampler.load_mesh(object_id)  # the sampler's cached copy: no second OBJ parse
         # ShapeNet convention for the dataset's model_normalized: unit bounding-box diagonal
         # (ShapeNet models keep their own normalised coordinates, scale = the manifest's factor).
         obj_scale = float(rec["scale"]) if rec.get("source") == "shapenet" else float(np.linalg.norm(mesh.extents))
         class_id = dataset_class_id(rec)
         obj_path = write_object_model(self.out, class_id, sample_id, mesh.vertices, mesh.faces, obj_scale,
                                       mesh.metadata.get("vt"), mesh.metadata.get("ft"), seed=self.cfg.seed)
-        files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
-        g = a["grasp"]
-        meta = build_meta(
+        return rec, sample_id, class_id, obj_scale, obj_path
+
+    def _meta(self, s, context: tuple, depth_ranges: dict[str, float], extras: dict[str, Any]) -> dict[str, Any]:
+        """ObMan's meta keys of a sampled scene (obman_gen.dataset.meta.build_meta)."""
+        a = s.annotations
+        _, sample_id, class_id, obj_scale, obj_path = context
+        return build_meta(
             model=self.model, camera=self.camera, verts=s.hand_verts, keypoints=s.hand_keypoints,
             hand_pose=a["hand_pose_cam"], hand_trans=a["hand_trans_cam"], obj_to_cam=s.obj_transform,
             obj_scale=obj_scale, class_id=class_id, sample_id=sample_id,
-            obj_path=str(obj_path.relative_to(self.out)), depth_ranges=ranges, grasp=g,
-            extras={
-                "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
-                "body_tex": None,
-                "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
-                "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
-                "pose": a["hand_pose_cam"].astype(np.float32),
-                "object_id": a["object_id"], "grasp_index": a["grasp_index"], "category": rec["category"],
-                "split": self.split, "sample_index": index, "attempt": attempt, "seed": seed,
-                "base_seed": self.cfg.seed, "rejected_attempts": rejected, "hand_pixels": vis.hand_pixels,
-                "obj_pixels": vis.obj_pixels_o, "background_errors": a["bg_errors"],
-                # the body's keys last: in SMPL+H mode `pose` / `trans` are SMPL+H's (as upstream)
-                **a["body_meta"],
-            },
-        )
-        meta.update(self._added_annotations(meta, obj_path, views, scene_id, view, view_attempt, s.obj_transform))
+            obj_path=str(obj_path.relative_to(self.out)), depth_ranges=depth_ranges, grasp=a["grasp"],
+            extras=extras)
+
+    def _annotate(self, views: dict, vis, s, scene_id: int, view: int, view_attempt: int | None) -> Future:
+        """Start the added annotations of an accepted scene on a background thread: they need the
+        HO and O views only, so they are computed while Cycles renders H."""
+        context = self._object_context(s)
+        meta = self._meta(s, context, {}, {})  # the geometry keys the annotations read
+        return self._background().submit(self._added_annotations, meta, context[4], views, scene_id, view,
+                                         view_attempt, s.obj_transform)
+
+    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected, pending: Future) -> None:
+        """Write an accepted sample: its files, ObMan's meta and the added annotations ``pending``
+        (from :meth:`_annotate`)."""
+        a = s.annotations
+        context = self._object_context(s)
+        rec = context[0]
+        files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
+        meta = self._meta(s, context, ranges, extras={
+            "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
+            "body_tex": None,
+            "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
+            "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
+            "pose": a["hand_pose_cam"].astype(np.float32),
+            "object_id": a["object_id"], "grasp_index": a["grasp_index"], "category": rec["category"],
+            "split": self.split, "sample_index": index, "attempt": attempt, "seed": seed,
+            "base_seed": self.cfg.seed, "rejected_attempts": rejected, "hand_pixels": vis.hand_pixels,
+            "obj_pixels": vis.obj_pixels_o, "background_errors": a["bg_errors"],
+            # the body's keys last: in SMPL+H mode `pose` / `trans` are SMPL+H's (as upstream)
+            **a["body_meta"],
+        })
+        meta.update(pending.result())
         write_sample(self.out, self.split, index, files, meta)
 
     def _added_annotations(self, meta: dict, obj_path: Path, views, scene_id: int, view: int,
