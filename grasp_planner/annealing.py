@@ -125,9 +125,12 @@ def anneal(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.ra
         new_c = Rotation.from_rotvec(prop.rotvec).apply(centre - J0)
         prop.trans += old_c - new_c
         Rp, Pp = pose_hand(hand, basis, prop)
-        free = ~collides(hand, fld, Rp, Pp, vertex_ids=coll_ids)
         Ep, _ = contact_energy(hand, fld, Rp, Pp, params.energy)
-        accept = free & ((Ep < E) | (rng.random(n) < np.exp(-(Ep - E) / T)))
+        # Metropolis first: only the proposals it would accept need the (dearer) collision test.
+        accept = (Ep < E) | (rng.random(n) < np.exp(-(Ep - E) / T))
+        test = np.flatnonzero(accept)
+        if len(test):
+            accept[test] = ~collides(hand, fld, Rp[test], Pp[test], vertex_ids=coll_ids)
         s.rotvec[accept], s.trans[accept], s.amp[accept] = prop.rotvec[accept], prop.trans[accept], prop.amp[accept]
         E = np.where(accept, Ep, E)
         hist_E.append(E.copy())

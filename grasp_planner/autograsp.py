@@ -48,16 +48,19 @@ def flexion_room(hand: RigidHand, finger_pose: np.ndarray) -> np.ndarray:
     return np.maximum(hand.model.joint_limits[1:, 0, 1] - current, 0.0)
 
 
-def part_distances(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def part_distances(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarray,
+                   inside: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """(B,16) min signed distance of each part's vertices to the object, and (B,16) count of
-    object points inside each part's hull."""
+    object points inside each part's hull (None with ``inside=False``: the hull test is most
+    of the cost, and a touch test needs only the distances)."""
     v = hand.pose_vertices(R, P)
     sd = fld.signed_distance(v)
     dmin = np.full((R.shape[0], N_PARTS), np.inf)
     for j in range(N_PARTS):
         dmin[:, j] = sd[:, hand.part_of_vertex == j].min(axis=1)
-    inside = hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005, tree=fld.collision_tree)
-    return dmin, inside
+    if not inside:
+        return dmin, None
+    return dmin, hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005, tree=fld.collision_tree)
 
 
 def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rotvec: np.ndarray, trans: np.ndarray,
@@ -82,9 +85,9 @@ def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rot
     active = room > 1e-6
     chains = finger_chains(hand)
 
-    def evaluate(f, rows):
+    def evaluate(f, rows, inside=True):
         R, P = hand.forward_kinematics(rotvec[rows], trans[rows], local_rotations(hand.model, pose[rows], f))
-        return part_distances(hand, fld, R, P)
+        return part_distances(hand, fld, R, P, inside)
 
     for _ in range(params.max_iters):
         # Only hands with a joint still closing are posed: late iterations move a few stragglers.
@@ -114,7 +117,7 @@ def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rot
             act[undo & (st < params.min_step)] = False
             act[fl[:, jc] >= room[rows][:, jc] - 1e-9] = False
             ac_all[:, jc] = act
-        dm, _ = evaluate(fl, rows)
+        dm, _ = evaluate(fl, rows, inside=False)
         touching = dm < params.touch_tol
         for chain in chains:
             jc = np.asarray(chain) - 1
@@ -125,5 +128,5 @@ def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rot
             act[stop] = False
             ac_all[:, jc] = act
         flex[rows], step[rows], active[rows] = fl, st_all, ac_all
-    dmin, _ = evaluate(flex, np.arange(B))
+    dmin, _ = evaluate(flex, np.arange(B), inside=False)
     return pose, flex, dmin
