@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_planner.object_field import ObjectField
-from grasp_planner.quality import epsilon_volume
+from grasp_planner.quality import friction_cone_wrenches, wrench_space_quality
 from grasp_planner.rigid_hand import RigidHand
 
 
@@ -42,13 +42,21 @@ def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.nda
     e = (d / params.d0 + params.w_align * align).mean(axis=1)
     close = (d < params.close_dist) & (align < 0.7)
     n_close = close.sum(axis=1)
-    if with_quality:
-        for b in np.flatnonzero(n_close >= params.min_close):
-            # The closest few contacts carry the potential quality; more only slow qhull down.
+    rows = np.flatnonzero(n_close >= params.min_close) if with_quality else np.zeros(0, np.int64)
+    if len(rows):
+        # The closest few contacts carry the potential quality; more only slow qhull down.
+        chosen = []
+        for b in rows:
             idx = np.flatnonzero(close[b])
-            idx = idx[np.argsort(d[b, idx])[: params.max_quality_contacts]]
-            eps, _ = epsilon_volume(q[b, idx], n[b, idx], field.center_mass, field.max_radius,
-                                    params.mu, n_edges=params.n_edges_search)
+            chosen.append(idx[np.argsort(d[b, idx])[: params.max_quality_contacts]])
+        counts = np.fromiter(map(len, chosen), np.int64, len(chosen))
+        bi, ci = np.repeat(rows, counts), np.concatenate(chosen)
+        # Every candidate's cone wrenches in one call (each contact's rows are its own), then each rated.
+        w = friction_cone_wrenches(q[bi, ci], n[bi, ci], field.center_mass, field.max_radius, params.mu,
+                                   n_edges=params.n_edges_search)
+        ends = np.cumsum(counts) * params.n_edges_search
+        for b, stop, c in zip(rows, ends, counts):
+            eps, _ = wrench_space_quality(w[stop - c * params.n_edges_search:stop])
             if eps > 0:
                 e[b] -= params.w_quality * eps
     return e, n_close

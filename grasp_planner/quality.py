@@ -175,6 +175,9 @@ def projections_enclose_origin(w: np.ndarray, tol: float = 1e-12) -> bool:
     the search (93% measured on a bottle) fail here.
     """
     for part in (w[:, :3], w[:, 3:]):
+        mean = part.mean(axis=0)
+        if np.all(part @ mean > 1e-9):  # the mean direction separates them from the origin: no hull needed
+            return False
         try:
             h = _ConvexHull3D(np.array(part, dtype=np.float64, order="C"))
         except QhullError:
@@ -220,7 +223,12 @@ def epsilon_volume(
         is outside the hull or the hull is degenerate (rank of the centred
         wrenches < 6, qhull failure).  volume = 6-D hull volume.
     """
-    w = friction_cone_wrenches(points, normals, center, max_radius, mu, n_edges, tangents)
+    return wrench_space_quality(friction_cone_wrenches(points, normals, center, max_radius, mu, n_edges, tangents))
+
+
+def wrench_space_quality(w: np.ndarray) -> tuple[float, float]:
+    """:func:`epsilon_volume` of given wrenches (M, 6) (as :func:`friction_cone_wrenches` makes
+    them): a search builds the wrenches of many candidate grasps in one call, then rates each."""
     if w.shape[0] < 7:
         return _NO_CLOSURE
     # Degenerate (flat) hull: fewer than 7 affinely independent wrenches.
