@@ -45,6 +45,35 @@ def test_rigid_parts_follow_lbs(hand_model):
     np.testing.assert_allclose(rigid[:, solid], lbs[:, solid], atol=1e-9)
 
 
+def test_part_hull_inside_counts_with_and_without_the_tree(hand_model):
+    """The KD-tree path of points_inside_parts (one ball query for every posed part) counts the
+    same points as the dense one, for posed hands around and inside a point cloud; and the counts
+    are those of an independent half-space test against each part's hull."""
+    from scipy.spatial import Delaunay, cKDTree
+
+    from grasp_planner.rigid_hand import N_PARTS, local_rotations
+
+    hand = RigidHand.from_model(hand_model)
+    rng = np.random.default_rng(4)
+    pose = hand_model.pca_to_pose(rng.normal(scale=0.3, size=(6, 3)), rng.normal(size=(6, 6)))
+    R, P = hand.forward_kinematics(pose[:, :3], rng.normal(scale=0.01, size=(6, 3)),
+                                   local_rotations(hand_model, pose[:, 3:]))
+    pts = hand.pose_vertices(R[:1], P[:1])[0].mean(0) + rng.normal(scale=0.04, size=(4000, 3))
+    dense = hand.points_inside_parts(R, P, pts)
+    tree = hand.points_inside_parts(R, P, pts, tree=cKDTree(pts))
+    np.testing.assert_array_equal(tree, dense)
+    assert dense.sum() > 100 and (dense > 0).sum() > 20  # many parts of many hands hold points
+    some = [0, 3, 15]
+    np.testing.assert_array_equal(hand.points_inside_parts(R, P, pts, parts=some, tree=cKDTree(pts))[:, some],
+                                  dense[:, some])
+    for b in range(2):  # the posed hull's own triangulation decides, for a few parts
+        for j in (0, 6, 15):
+            local = hand.hulls[j].verts - hand.rest_joints[j]
+            posed = local @ R[b, j].T + P[b, j]
+            assert (Delaunay(posed).find_simplex(pts) >= 0).sum() == dense[b, j]
+    assert dense.shape == (6, N_PARTS)
+
+
 def test_virtual_contacts_are_on_the_palm_side(hand_model):
     hand = RigidHand.from_model(hand_model)
     n = trimesh.Trimesh(hand.rest_verts, hand_model.faces, process=False).vertex_normals[hand.virtual_contacts]
