@@ -150,3 +150,30 @@ def test_loader_collate_and_transform(ds):
 
     plain, flipped = ObManDataset(ds, "train"), ObManDataset(ds, "train", transform=flip)
     assert torch.equal(flipped[1]["image"], plain[1]["image"].flip(-1)) and seen == [1]
+
+
+@pytest.mark.slow
+def test_grasps_json_summary_counts_what_was_planned(tmp_path, capsys):
+    """``grasps --json`` prints one JSON document whose counts are the run's: the files written,
+    the grasps in them, and on a rerun nothing planned, everything resumed."""
+    from obman_gen.objects.manifest import build_object_manifest
+
+    man = tmp_path / "manifests"
+    build_object_manifest(out_dir=man, mesh_dir=tmp_path / "meshes", base_seed=0, per_category=1,
+                          categories=("can", "bottle"), split_fractions=(1.0, 0.0, 0.0), verbose=False)
+    sets = [f"--set=paths.manifests_dir={json.dumps(str(man))}", "--set=grasps.n_chains=6",
+            "--set=grasps.n_steps=40", "--set=grasps.simulate=false"]
+    capsys.readouterr()
+    rc = main([*sets, "grasps", "--json"])
+    first = json.loads(capsys.readouterr().out)
+    files = [json.loads(p.read_text()) for p in sorted((man / "grasps").rglob("*.json")) if p.name != "config.json"]
+    files = [d for d in files if "grasps" in d]
+    assert rc == (0 if first["failed"] == 0 else 1)
+    assert (first["objects"], first["planned"], first["resumed"], first["failed"]) == (2, 2, 0, 0)
+    assert first["kept"] == sum(len(d["grasps"]) for d in files) and len(files) == 2
+    assert first["objects_with_2"] == sum(len(d["grasps"]) == 2 for d in files)
+    assert first["objects_without_grasp"] == sum(len(d["grasps"]) == 0 for d in files)
+    assert first["seconds_per_object"] == pytest.approx(first["seconds"] / 2)
+    assert main([*sets, "grasps", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert (again["planned"], again["resumed"], again["failed"]) == (0, 2, 0)
