@@ -7,8 +7,6 @@ its vertices) whose face planes give a vectorised inside test for object points.
 """
 from __future__ import annotations
 
-import itertools
-
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +14,7 @@ from scipy.spatial import ConvexHull
 
 from obman_gen.hand.lbs import rodrigues
 from obman_gen.hand.model import HandModel
+from obman_gen.spatial import ball_pairs
 
 N_PARTS = 16
 
@@ -119,48 +118,20 @@ class RigidHand:
         """
         B = R.shape[0]
         counts = np.zeros((B, N_PARTS), dtype=np.int64)
-        if tree is not None:
-            return self._points_inside_parts_tree(R, P, points, margin, parts, tree, counts)
-        for j in (range(N_PARTS) if parts is None else parts):
-            h = self.hulls[j]
-            centre = np.einsum("bij,j->bi", R[:, j], self.hull_centres[j] - self.rest_joints[j]) + P[:, j]
-            if tree is not None:
-                # Strictly inside the sphere, as the dense test below (ball queries are inclusive).
-                hits = tree.query_ball_point(centre, np.nextafter(self.hull_radii[j], 0.0), workers=1)
-                sizes = np.fromiter((len(x) for x in hits), dtype=np.int64, count=B)
-                if not sizes.any():
-                    continue
-                bi = np.repeat(np.arange(B), sizes)
-                ni = np.concatenate([np.asarray(x, dtype=np.int64) for x in hits if x])
-            else:
-                # |p - c|² < r² without forming (B,N,3) differences.
-                d2 = (points * points).sum(1)[None] - 2.0 * centre @ points.T + (centre * centre).sum(1)[:, None]
-                bi, ni = np.nonzero(d2 < self.hull_radii[j] ** 2)
-            if len(bi) == 0:
-                continue
-            # Bring the candidate points into the part's rest frame instead of moving every plane.
-            local = np.einsum("kji,kj->ki", R[bi, j], points[ni] - P[bi, j]) + self.rest_joints[j]
-            s = local @ h.planes[:, :3].T + h.planes[:, 3]
-            inside = s.max(axis=1) < -margin
-            counts[:, j] = np.bincount(bi[inside], minlength=B)
-        return counts
-
-    def _points_inside_parts_tree(self, R: np.ndarray, P: np.ndarray, points: np.ndarray, margin: float,
-                                  parts: list[int] | None, tree, counts: np.ndarray) -> np.ndarray:
-        """:meth:`points_inside_parts` with a KD-tree of ``points``: one ball query for every
-        posed part of every hand (B x parts spheres), then each part's planes on its candidates."""
-        B = R.shape[0]
         js = np.arange(N_PARTS) if parts is None else np.asarray(list(parts), dtype=np.int64)
         centres = np.einsum("bkij,kj->bki", R[:, js], self.hull_centres[js] - self.rest_joints[js]) + P[:, js]
-        # Strictly inside the sphere, as the dense test (ball queries are inclusive).
-        radii = np.tile(np.nextafter(self.hull_radii[js], 0.0), B)
-        hits = tree.query_ball_point(centres.reshape(-1, 3), radii, workers=1, return_sorted=False)
-        sizes = np.fromiter(map(len, hits), dtype=np.int64, count=len(hits))
-        if not sizes.any():
-            return counts
-        flat = np.repeat(np.arange(len(hits)), sizes)  # b * len(js) + k
-        ni = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.int64, count=int(sizes.sum()))
-        bi, ki = np.divmod(flat, len(js))
+        if tree is not None:
+            # One query for every posed part of every hand; strictly inside the sphere, as the
+            # dense test (ball queries are inclusive).
+            radii = np.tile(np.nextafter(self.hull_radii[js], 0.0), B)
+            flat, ni = ball_pairs(tree, centres.reshape(-1, 3), radii)
+            bi, ki = np.divmod(flat, len(js))
+        else:
+            # |p - c|² < r² without forming (B,N,3) differences.
+            c = centres.reshape(-1, 3)
+            d2 = (points * points).sum(1)[None] - 2.0 * c @ points.T + (c * c).sum(1)[:, None]
+            flat, ni = np.nonzero(d2 < np.tile(self.hull_radii[js], B)[:, None] ** 2)
+            bi, ki = np.divmod(flat, len(js))
         for k in np.unique(ki):
             sel = ki == k
             j, b, n = int(js[k]), bi[sel], ni[sel]

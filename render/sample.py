@@ -158,7 +158,7 @@ class SampleRenderer:
         return ahead[1].result()
 
     def _filtered(self, scene, with_h: bool = True,
-                  before_h: Callable[[dict, Any], Future] | None = None) -> tuple[dict, Any, str | None, float, Any]:
+                  before_h: Callable[[dict, Any], Any] | None = None) -> tuple[dict, Any, str | None, float, Any]:
         """Render HO (and O, and H when ``with_h``) of ``scene`` through the visibility filter:
         (views, visibility, rejection reason or None, render seconds, pending). ``before_h(views,
         visibility)`` is called once HO and O passed, just before the H render: the work it starts
@@ -306,19 +306,22 @@ class SampleRenderer:
             obj_path=str(obj_path.relative_to(self.out)), depth_ranges=depth_ranges, grasp=a["grasp"],
             extras=extras)
 
-    def _annotate(self, views: dict, vis, s, scene_id: int, view: int, view_attempt: int | None) -> Future:
+    def _annotate(self, views: dict, vis, s, scene_id: int, view: int,
+                  view_attempt: int | None) -> tuple[tuple, Future]:
         """Start the added annotations of an accepted scene on a background thread: they need the
-        HO and O views only, so they are computed while Cycles renders H."""
+        HO and O views only, so they are computed while Cycles renders H. Returns the object
+        context (:meth:`_object_context`) and the annotations' future."""
         context = self._object_context(s)
         meta = self._meta(s, context, {}, {})  # the geometry keys the annotations read
-        return self._background().submit(self._added_annotations, meta, context[4], views, scene_id, view,
-                                         view_attempt, s.obj_transform)
+        return context, self._background().submit(self._added_annotations, meta, context[4], views, scene_id,
+                                                  view, view_attempt, s.obj_transform)
 
-    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected, pending: Future) -> None:
+    def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
+               pending: tuple[tuple, Future]) -> None:
         """Write an accepted sample: its files, ObMan's meta and the added annotations ``pending``
         (from :meth:`_annotate`)."""
         a = s.annotations
-        context = self._object_context(s)
+        context, annotations = pending
         rec = context[0]
         files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
         meta = self._meta(s, context, ranges, extras={
@@ -334,7 +337,7 @@ class SampleRenderer:
             # the body's keys last: in SMPL+H mode `pose` / `trans` are SMPL+H's (as upstream)
             **a["body_meta"],
         })
-        meta.update(pending.result())
+        meta.update(annotations.result())
         write_sample(self.out, self.split, index, files, meta)
 
     def _added_annotations(self, meta: dict, obj_path: Path, views, scene_id: int, view: int,

@@ -108,6 +108,37 @@ print("HEAVY", heavy)
     assert res.stdout.strip().splitlines()[-1] == "HEAVY []"
 
 
+def test_render_worker_path_imports_no_builder_packages(tmp_path):
+    """What a render worker loads (the renderer's modules and bpy, the hand, the shipped body, the
+    embedded photos, a manifest mesh as arrays, a written object model) imports neither trimesh,
+    networkx, matplotlib, scikit-image nor torch: their imports were most of a worker's start."""
+    pytest.importorskip("bpy")
+    code = f"""
+import sys
+from pathlib import Path
+import numpy as np
+import render.engine, render.sample
+from obman_gen.assets import embedded_body
+from obman_gen.backgrounds.sources import EmbeddedPhotos
+from obman_gen.dataset.writer import write_object_model
+from obman_gen.hand import load_hand_model
+from obman_gen.objects.library import read_obj
+from obman_gen.objects.mesh_io import write_obj
+load_hand_model("right"); embedded_body()
+photos = EmbeddedPhotos()
+v = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]], float)
+f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+write_obj(Path({str(tmp_path)!r}) / "m.obj", v, f)
+read_obj(Path({str(tmp_path)!r}) / "m.obj")
+write_object_model({str(tmp_path)!r}, "c", "s", v, f, 0.1)
+heavy = [m for m in ("trimesh", "networkx", "matplotlib", "skimage", "torch") if m in sys.modules]
+print("PHOTOS", len(photos.ids("train")) > 0, "HEAVY", heavy)
+"""
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == "PHOTOS True HEAVY []"
+
+
 def test_version_and_python_m():
     res = subprocess.run([sys.executable, "-m", "obman_gen", "--version"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0 and res.stdout.strip() == f"obman-gen {obman_gen.__version__}"

@@ -19,7 +19,6 @@ the thumb, +90 degrees toward the dorsum).
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import TYPE_CHECKING
 
 import numpy as np

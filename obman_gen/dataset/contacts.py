@@ -8,10 +8,10 @@ closed meshes the objects are; MANO, open at the wrist, gets the side of its nea
 """
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 from scipy.spatial import cKDTree
+
+from obman_gen.spatial import ball_pairs
 
 #: A hand vertex is in contact when its signed distance to the object is below this (m).
 CONTACT_THRESHOLD_M = 0.002
@@ -88,15 +88,6 @@ def _pairs_exact(points: np.ndarray, tri: np.ndarray, pi: np.ndarray, ti: np.nda
         dist[k], tri_of[k], region[k], closest[k] = d[first], t_[first], reg[first], q[first]
 
 
-def _ball_pairs(tree: cKDTree, points: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(point, item) index pairs of the tree's items within ``radius`` (P,) of each point, point-major."""
-    cand = tree.query_ball_point(points, radius, return_sorted=False)
-    counts = np.fromiter(map(len, cand), np.int64, len(cand))
-    pi = np.repeat(np.arange(len(points)), counts)
-    ti = np.fromiter(itertools.chain.from_iterable(cand), np.int64, int(counts.sum()))
-    return pi, ti
-
-
 def _closest(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
     """Per point: exact distance (P,), closest triangle (P,), its region (P,) and the closest point (P,3).
 
@@ -125,12 +116,12 @@ def _closest(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> tuple[
     ti = ring_faces[np.repeat(lo, counts) + within]
     _pairs_exact(points, tri, pi, ti, best)
     upper = best[0]
-    # radius classes: quartiles of the radius, the largest triangles on their own
+    # radius classes split at the 50th, 90th and 99th percentiles: the largest triangles on their own
     edges = np.unique(np.quantile(rad, [0.0, 0.5, 0.9, 0.99, 1.0]))
     cls = np.clip(np.searchsorted(edges, rad, side="left"), 1, len(edges) - 1)
     for k in np.unique(cls):
         members = np.flatnonzero(cls == k)
-        pi, local = _ball_pairs(cKDTree(cen[members]), points, upper + rad[members].max() + 1e-9)
+        pi, local = ball_pairs(cKDTree(cen[members]), points, upper + rad[members].max() + 1e-9)
         ti = members[local]
         keep = np.linalg.norm(points[pi] - cen[ti], axis=1) <= upper[pi] + rad[ti] + 1e-9
         _pairs_exact(points, tri, pi[keep], ti[keep], best)
