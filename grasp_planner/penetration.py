@@ -23,13 +23,14 @@ Units: everything in metres (the meshes' own units; the project uses metres).
 """
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from obman_gen.dataset.contacts import point_triangle_distance
+from obman_gen.spatial import ball_pairs
 
 __all__ = [
     "RAY_DIRECTIONS",
@@ -130,63 +131,6 @@ def mesh_contains(verts, faces, points, n_rays: int = 3) -> np.ndarray:
 # Distance to the surface
 
 
-def _closest_point_on_triangles(p, a, b, c):
-    """Closest point to each ``p[i]`` on triangle ``(a[i], b[i], c[i])`` (all ``(N,3)``).
-
-    Voronoi-region method (Ericson, *Real-Time Collision Detection*, 5.1.5),
-    vectorised: regions are tested in reverse priority and later ones overwrite.
-    Degenerate triangles fall into a vertex or edge region (never NaN).
-    """
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    bp = p - b
-    cp = p - c
-    d1 = np.einsum("ij,ij->i", ab, ap)
-    d2 = np.einsum("ij,ij->i", ac, ap)
-    d3 = np.einsum("ij,ij->i", ab, bp)
-    d4 = np.einsum("ij,ij->i", ac, bp)
-    d5 = np.einsum("ij,ij->i", ab, cp)
-    d6 = np.einsum("ij,ij->i", ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-
-    def sdiv(num, den):
-        safe = np.where(den != 0.0, den, 1.0)
-        return np.where(den != 0.0, num / safe, 0.0)
-
-    denom = va + vb + vc
-    v = sdiv(vb, denom)
-    w = sdiv(vc, denom)
-    res = a + ab * v[:, None] + ac * w[:, None]
-
-    # edge BC
-    e1 = d4 - d3
-    e2 = d5 - d6
-    m = (va <= 0) & (e1 >= 0) & (e2 >= 0)
-    t = sdiv(e1, e1 + e2)
-    res = np.where(m[:, None], b + (c - b) * t[:, None], res)
-    # edge AC
-    m = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-    t = sdiv(d2, d2 - d6)
-    res = np.where(m[:, None], a + ac * t[:, None], res)
-    # vertex C
-    m = (d6 >= 0) & (d5 <= d6)
-    res = np.where(m[:, None], c, res)
-    # edge AB
-    m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-    t = sdiv(d1, d1 - d3)
-    res = np.where(m[:, None], a + ab * t[:, None], res)
-    # vertex B
-    m = (d3 >= 0) & (d4 <= d3)
-    res = np.where(m[:, None], b, res)
-    # vertex A
-    m = (d1 <= 0) & (d2 <= 0)
-    res = np.where(m[:, None], a, res)
-    return res
-
-
 def _pair_distances(q, tris, pi, ti, best):
     """Lower ``best[pi]`` with the distances from ``q[pi]`` to triangles ``tris[ti]``."""
     if len(pi) == 0:
@@ -195,8 +139,7 @@ def _pair_distances(q, tris, pi, ti, best):
     for s in range(0, len(pi), chunk):
         pp = pi[s : s + chunk]
         tt = ti[s : s + chunk]
-        cpnt = _closest_point_on_triangles(q[pp], tris[tt, 0], tris[tt, 1], tris[tt, 2])
-        d = np.linalg.norm(q[pp] - cpnt, axis=1)
+        d = point_triangle_distance(q[pp], tris[tt, 0], tris[tt, 1], tris[tt, 2])
         np.minimum.at(best, pp, d)
 
 
@@ -252,12 +195,9 @@ def _exact_distances(geo: "_TriangleSet", q: np.ndarray, ub: np.ndarray) -> np.n
         ti = np.tile(big, n)
         _pair_distances(q, tris, pi, ti, best)
     if len(small):
-        lists = geo.stree.query_ball_point(q, r=best + big_thr)
-        lens = np.fromiter((len(x) for x in lists), dtype=np.int64, count=n)
-        total = int(lens.sum())
-        if total:
-            pi = np.repeat(np.arange(n), lens)
-            ti = small[np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=total)]
+        pi, local = ball_pairs(geo.stree, q, best + big_thr)
+        if len(pi):
+            ti = small[local]
             # exact bounding-sphere prune
             keep = np.linalg.norm(q[pi] - cen[ti], axis=1) - rad[ti] <= best[pi]
             _pair_distances(q, tris, pi[keep], ti[keep], best)
