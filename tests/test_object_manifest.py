@@ -199,3 +199,23 @@ def test_bad_arguments_are_explained(tmp_path: Path, tree) -> None:
         _build(tmp_path, None, per_category=0)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         _build(tmp_path, tmp_path / "no_shapenet", per_category=0)
+
+
+def test_damaged_mesh_file_is_a_clear_error_naming_it(tmp_path: Path) -> None:
+    """A manifest mesh damaged on disk (a garbled number, a face past the vertex list, an
+    infinite vertex) fails with an error that names the file and the fix, not a bare ValueError
+    from deep in numpy or a silently wrapped-around index."""
+    from obman_gen.objects.library import MeshFileError, read_obj
+
+    good = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+    ok = tmp_path / "ok.obj"
+    ok.write_text(good)
+    v, f, _, _ = read_obj(ok)
+    assert v.shape == (4, 3) and f.shape == (4, 3) and f.max() == 3
+    for name, text in (("garbled.obj", good.replace("v 1 0 0", "v 1 0 zz")),
+                       ("index.obj", good.replace("f 2 3 4", "f 2 3 9")),
+                       ("inf.obj", good.replace("v 0 0 1", "v 0 0 inf"))):
+        bad = tmp_path / name
+        bad.write_text(text)
+        with pytest.raises(MeshFileError, match=rf"{name}: not a readable OBJ mesh .*obman-gen assets"):
+            read_obj(bad)

@@ -54,6 +54,10 @@ class ObjectMesh:
         return np.ptp(self.vertices, axis=0)
 
 
+class MeshFileError(UserError, ValueError):
+    """A manifest mesh file that cannot be read as the OBJ it should be."""
+
+
 def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """Parse a Wavefront OBJ keeping OBJ's separate position and UV indices.
 
@@ -63,7 +67,24 @@ def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarra
     Returns:
         vertices (V,3) float64, faces (F,3) int64, vt (T,2) or None, ft (F,3) or None
         (None unless every face has UV indices).
+
+    Raises:
+        MeshFileError: a malformed number or line, a non-finite vertex, or a face index outside
+            the vertex (or UV) list, naming the file.
     """
+    try:
+        vertices, faces, uv, ft = _parse_obj(path)
+    except (ValueError, IndexError) as exc:
+        raise MeshFileError(f"{path}: not a readable OBJ mesh ({exc}); rewrite it (`obman-gen assets`)") from None
+    bad = (not np.all(np.isfinite(vertices)) and "a vertex is not finite") \
+        or (faces.size and (faces.min() < 0 or faces.max() >= len(vertices)) and "a face index is outside the vertices") \
+        or (ft is not None and (ft.min() < 0 or ft.max() >= len(uv)) and "a UV index is outside the UVs")
+    if bad:
+        raise MeshFileError(f"{path}: not a readable OBJ mesh ({bad}); rewrite it (`obman-gen assets`)")
+    return vertices, faces, uv, ft
+
+
+def _parse_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     v, vt, f, ft = [], [], [], []
     all_uv = True
     with open(path, "r", encoding="utf-8", errors="replace") as fh:
