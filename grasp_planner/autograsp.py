@@ -117,7 +117,11 @@ def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rot
             act[undo & (st < params.min_step)] = False
             act[fl[:, jc] >= room[rows][:, jc] - 1e-9] = False
             ac_all[:, jc] = act
-        dm, _ = evaluate(fl, rows, inside=False)
+        # A hand whose every move was kept stands where it was just evaluated: re-pose only the others.
+        dm = td
+        redo = np.flatnonzero(np.any(fl != trial, axis=1))
+        if len(redo):
+            dm[redo], _ = evaluate(fl[redo], rows[redo], inside=False)
         touching = dm < params.touch_tol
         for chain in chains:
             jc = np.asarray(chain) - 1

@@ -67,7 +67,7 @@ def collides(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray, 
     """(B,) True where a hand vertex is deeper than ``tol`` inside the object or an object
     surface point lies inside a part's hull (deeper than ``tol``)."""
     v = hand.pose_vertices(R, P, vertex_ids)
-    hit = (field.signed_distance(v) < -tol).any(axis=1)
+    hit = (field.signed_distance(v, below=-tol) < -tol).any(axis=1)
     rest = np.flatnonzero(~hit)  # a hand already in the object needs no hull test
     if len(rest):
         inside = hand.points_inside_parts(R[rest], P[rest], field.collision_points, margin=tol,

@@ -28,7 +28,7 @@ from grasp_planner.eigengrasp import EigengraspBasis
 from grasp_planner.energy import collides
 from grasp_planner.object_field import ObjectField
 from grasp_planner.physics import penetration_depth, simulation_displacement
-from grasp_planner.quality import epsilon_volume, grasp_score
+from grasp_planner.quality import friction_cone_wrenches, grasp_score, wrench_space_quality
 from grasp_planner.rigid_hand import N_PARTS, RigidHand, local_rotations
 from obman_gen.hand.model import HandModel
 
@@ -75,6 +75,9 @@ class GraspCandidate:
     #: (P,) metres: per credited part (order of parts_in_contact), distance of its closest
     #: skinned vertex to the object surface (negative inside)
     contact_distances: list[float] = field(default_factory=list)
+    #: (M,6) friction-cone wrenches behind ``epsilon``/``volume`` when those come from a joggled
+    #: hull (fast, for ranking); :func:`select_grasps` recomputes them exactly before keeping
+    wrenches: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def palm_contact(self) -> bool:
@@ -175,7 +178,9 @@ def select_grasps(cands: list[GraspCandidate], model: HandModel, mesh: trimesh.T
     (``{"penetration": n, "simulation": m}``).
 
     Force-closure (``epsilon > 0``), unsqueezed candidates are ranked by ``score``; a candidate within
-    ``distinct_rot`` radians and 2 cm of a kept grasp is a near-duplicate and dropped; one whose skinned
+    ``distinct_rot`` radians and 2 cm of a kept grasp is a near-duplicate and dropped; a candidate ranked
+    on a joggled hull (``wrenches`` set) gets its exact epsilon, volume and score before the
+    checks (dropped if the exact hull is not force closure); one whose skinned
     hand penetrates the mesh deeper than ``max_penetration`` is rejected; with ``simulate`` the rest
     are simulated and one that lets the object move farther than ``max_sim_displacement`` is
     rejected; at most ``keep`` are kept. Sets ``penetration`` (and ``sim_displacement``) on the
@@ -190,6 +195,12 @@ def select_grasps(cands: list[GraspCandidate], model: HandModel, mesh: trimesh.T
         if any((Rotation.from_rotvec(c.rotvec).inv() * Rotation.from_rotvec(k.rotvec)).magnitude()
                < params.distinct_rot and np.linalg.norm(c.trans - k.trans) < 0.02 for k in kept):
             continue
+        if c.wrenches is not None:
+            c.epsilon, c.volume = wrench_space_quality(c.wrenches)
+            c.wrenches = None
+            if c.epsilon <= 0:
+                continue
+            c.score = float(grasp_score(c.epsilon, c.volume, c.palm_contact, len(c.parts_in_contact)))
         verts = model.forward(pose=c.mano_pose[None], trans=c.trans[None]).verts[0]
         c.penetration = penetration_depth(verts, model.faces, mesh.vertices, mesh.faces)
         if c.penetration > params.max_penetration:
@@ -256,7 +267,7 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
         key = np.concatenate([rotvec[b], trans[b], final_pose[b]]).tobytes()
         twin = scored.get(key)
         if twin is not None:
-            for a in ("epsilon", "volume", "parts_in_contact", "contact_distances", "squeezed", "score"):
+            for a in ("epsilon", "volume", "parts_in_contact", "contact_distances", "squeezed", "score", "wrenches"):
                 setattr(c, a, getattr(twin, a))
             cands.append(c)
             continue
@@ -264,7 +275,9 @@ def plan_object(model: HandModel, mesh: trimesh.Trimesh, rng: np.random.Generato
                                           params.contact_tol)
         c.parts_in_contact, c.contact_distances = parts, dist
         if len(parts) >= 2:
-            c.epsilon, c.volume = epsilon_volume(pts, nrm, fld.center_mass, fld.max_radius, params.mu, params.n_edges)
+            # Rank on the joggled hull (2x cheaper); the kept ones are recomputed exactly.
+            c.wrenches = friction_cone_wrenches(pts, nrm, fld.center_mass, fld.max_radius, params.mu, params.n_edges)
+            c.epsilon, c.volume = wrench_space_quality(c.wrenches, joggle=True)
         if c.epsilon > 0:
             c.squeezed = _squeezed(hand, R[b], P[b])
             c.score = float(grasp_score(c.epsilon, c.volume, c.palm_contact, len(parts)))

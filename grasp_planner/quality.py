@@ -155,9 +155,10 @@ def friction_cone_wrenches(
     return np.concatenate([f, tau], axis=-1).reshape(-1, 6)
 
 
-def _hull(w: np.ndarray) -> ConvexHull | None:
-    """qhull with the plain options, then the joggle fallback; None if both fail."""
-    for options in (QHULL_OPTIONS, QHULL_FALLBACK_OPTIONS):
+def _hull(w: np.ndarray, joggle: bool = False) -> ConvexHull | None:
+    """qhull with the plain options, then the joggle fallback (joggle first with ``joggle``);
+    None if both fail."""
+    for options in (QHULL_FALLBACK_OPTIONS, QHULL_OPTIONS) if joggle else (QHULL_OPTIONS, QHULL_FALLBACK_OPTIONS):
         try:
             # Copy: qhull must never see (or be able to touch) the caller's array.
             return ConvexHull(np.array(w, dtype=np.float64, order="C"), qhull_options=options)
@@ -166,25 +167,50 @@ def _hull(w: np.ndarray) -> ConvexHull | None:
     return None
 
 
-def projections_enclose_origin(w: np.ndarray, tol: float = 1e-12) -> bool:
-    """False when the force part or the torque part of wrenches ``w`` (M, 6) alone cannot
-    surround the origin: then no 6-D ball around the origin fits in their hull either (a
-    linear projection of an interior point is interior), so epsilon is not positive.
+def projection_inradius(w: np.ndarray) -> float:
+    """The smaller inradius about the origin of the 3-D hulls of the force part and of the torque
+    part of wrenches ``w`` (M, 6); -1.0 when either cannot surround the origin (flat, or all on one
+    side of a plane through it).
 
-    Two 3-D hulls cost a fraction of the 6-D one, and most potential-quality evaluations in
-    the search (93% measured on a bottle) fail here.
+    It bounds epsilon from above: a linear projection of the 6-D ball of radius epsilon inside the
+    hull is the 3-D ball of that radius inside the projected hull. So when it is not positive no
+    6-D ball fits, and a search can tell from it alone that a candidate cannot reach a given
+    energy. Two 3-D hulls cost a fraction of the 6-D one, and most potential-quality evaluations
+    in the search (93% measured on a bottle) fail here.
     """
+    r = np.inf
     for part in (w[:, :3], w[:, 3:]):
         mean = part.mean(axis=0)
         if np.all(part @ mean > 1e-9):  # the mean direction separates them from the origin: no hull needed
-            return False
+            return -1.0
         try:
             h = _ConvexHull3D(np.array(part, dtype=np.float64, order="C"))
         except QhullError:
-            return False  # flat projection: the 6-D hull is flat too
-        if np.max(h.equations[:, -1]) > -tol:
-            return False
-    return True
+            return -1.0  # flat projection: the 6-D hull is flat too
+        r = min(r, float(-np.max(h.equations[:, -1])))
+    return r
+
+
+def projections_enclose_origin(w: np.ndarray, tol: float = 1e-12) -> bool:
+    """False when the force part or the torque part of wrenches ``w`` (M, 6) alone cannot
+    surround the origin (by more than ``tol``): then epsilon is not positive
+    (:func:`projection_inradius`)."""
+    return projection_inradius(w) >= tol
+
+
+def epsilon_upper_bound(w: np.ndarray) -> float:
+    """An upper bound on the epsilon of wrenches ``w`` (M, 6) from the cheap tests alone (too few
+    wrenches, rank below 6, :func:`projection_inradius`); -1.0 when they prove no force closure."""
+    if w.shape[0] < 7:
+        return -1.0
+    # Degenerate (flat) hull: fewer than 7 affinely independent wrenches.
+    # Decide it here, not by qhull, so that e.g. an antipodal pair (no torque
+    # about its axis) is reliably "no closure" and never joggled into a sliver.
+    s = np.linalg.svd(w - w.mean(axis=0), compute_uv=False)
+    if s[0] == 0.0 or np.count_nonzero(s > RANK_RTOL * s[0]) < 6:
+        return -1.0
+    r = projection_inradius(w)
+    return r if r >= 1e-12 else -1.0
 
 
 def origin_outside_hull(w: np.ndarray) -> bool:
@@ -226,22 +252,20 @@ def epsilon_volume(
     return wrench_space_quality(friction_cone_wrenches(points, normals, center, max_radius, mu, n_edges, tangents))
 
 
-def wrench_space_quality(w: np.ndarray) -> tuple[float, float]:
+def wrench_space_quality(w: np.ndarray, joggle: bool = False,
+                         upper_bound: float | None = None) -> tuple[float, float]:
     """:func:`epsilon_volume` of given wrenches (M, 6) (as :func:`friction_cone_wrenches` makes
-    them): a search builds the wrenches of many candidate grasps in one call, then rates each."""
-    if w.shape[0] < 7:
-        return _NO_CLOSURE
-    # Degenerate (flat) hull: fewer than 7 affinely independent wrenches.
-    # Decide it here, not by qhull, so that e.g. an antipodal pair (no torque
-    # about its axis) is reliably "no closure" and never joggled into a sliver.
-    s = np.linalg.svd(w - w.mean(axis=0), compute_uv=False)
-    if s[0] == 0.0 or np.count_nonzero(s > RANK_RTOL * s[0]) < 6:
-        return _NO_CLOSURE
-    if not projections_enclose_origin(w):
+    them): a search builds the wrenches of many candidate grasps in one call, then rates each.
+
+    ``joggle=True`` runs qhull on joggled input first (``QJ``): about 2x faster in 6-D, with
+    epsilon and volume within ~1e-8 relative of the exact hull (measured: 4.5e-9). Good for
+    ranking many candidates; recompute the ones kept without it. ``upper_bound``: the
+    :func:`epsilon_upper_bound` of ``w`` when the caller has it already."""
+    if (epsilon_upper_bound(w) if upper_bound is None else upper_bound) <= 0:
         return _NO_CLOSURE
     if w.shape[0] > 40 and origin_outside_hull(w):  # below ~40 wrenches qhull is as cheap as the LP
         return _NO_CLOSURE
-    hull = _hull(w)
+    hull = _hull(w, joggle)
     if hull is None:
         return _NO_CLOSURE
     eps = float(-np.max(hull.equations[:, -1]))
