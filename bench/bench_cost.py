@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _benchutil import ChildPeakRSS  # noqa: E402
+from _benchutil import ChildPeakRSS, first_sample_extra  # noqa: E402
 
 #: ObMan (Hasson et al. 2019): 141K train images, 6K val and 6K test; 2,772 ShapeNet objects, 2 grasps each.
 OBMAN_SAMPLES = {"train": 141_000, "val": 6_000, "test": 6_000}
@@ -58,7 +58,9 @@ def render_cpu(manifests: Path, root: Path, n: int, threads: int, size: int = 25
     return {"threads": threads, "samples": s.samples, "rendered": s.rendered, "failed": len(s.failed),
             "cpu_s_per_sample": s.cpu_seconds / k, "wall_s_per_sample": s.sample_seconds / k,
             "cycles_s_per_sample": s.render_seconds / k, "prepass_s_per_sample": s.prepass_seconds / k,
-            "steady_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else float("nan"),
+            "in_samples_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else float("nan"),
+            "steady_over_render": s.warm_seconds[1] / s.warm_seconds[2] if s.warm_seconds[2] else float("nan"),
+            "first_sample_extra_s": first_sample_extra(s),
             "worker_cpu_s": worker_cpu, "start_wall_s": start_wall, "start_cpu_s": start_cpu,
             "rejected_by": dict(s.rejected_by), "rejected_attempts": s.rejected_attempts,
             "worker_peak_rss_mb": rss.peak_mb(), "recycle_every": cfg.render.recycle_every}
@@ -122,7 +124,8 @@ def describe(g: dict, render: dict[int, dict], est: Estimate, cores: int) -> lis
     for t, r in sorted(render.items()):
         lines.append(f"render, {t} Cycles thread{'s' if t > 1 else ''}: {r['cpu_s_per_sample']:.2f} CPU-s/sample, "
                      f"{r['wall_s_per_sample']:.2f} s/sample wall ({r['cycles_s_per_sample']:.2f} in Cycles' render "
-                     f"calls, steady-state pipeline/render-call {r['steady_over_render']:.2f}); worker start "
+                     f"calls, steady-state pipeline/render-call {r['steady_over_render']:.2f} after the worker's first sample, "
+                     f"{r['in_samples_over_render']:.2f} with it, whose extra is {r['first_sample_extra_s']:.1f} s); worker start "
                      f"{r['start_wall_s']:.1f} s wall, {r['start_cpu_s']:.1f} CPU-s; peak RSS/worker "
                      f"{r['worker_peak_rss_mb']:.0f} MB; {r['rendered']}/{r['samples']} samples at 256², body on; "
                      f"rejected attempts by stage {r['rejected_by']}")

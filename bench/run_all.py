@@ -221,7 +221,8 @@ def main(argv=None) -> int:
                     f"start included; "
                     f"{b['cycles_s_per_sample']:.2f} s/sample in Cycles' render calls")
             run.row(f"render steady-state pipeline/render-call time, {body}", _fmt(b["steady_over_render"]), "ratio",
-                    f"same shard: wall inside the samples over wall inside Cycles' render calls (worker start "
+                    f"same shard: wall inside the samples after the worker's first over wall inside their Cycles "
+                    f"render calls ({_fmt(b['in_samples_over_render'])} with the first sample; worker start "
                     f"{_fmt(b['worker_start_s'], 1)} s excluded); pre-pass {1e3 * b['prepass_s_per_sample']:.0f} ms/sample")
         for key in ("body_off", "body_on"):
             b, body = r[key], key.replace("_", " ")
@@ -249,7 +250,9 @@ def main(argv=None) -> int:
                     f"worker start excluded; {x['wall_s_per_sample']:.2f} s/sample wall, "
                     f"{x['cycles_s_per_sample']:.2f} in Cycles, pre-pass {1e3 * x['prepass_s_per_sample']:.0f} ms")
             run.row(f"render steady-state pipeline/render-call time, {t} thread{'s' if t > 1 else ''}",
-                    _fmt(x["steady_over_render"]), "ratio", "wall inside samples over wall inside Cycles' render calls")
+                    _fmt(x["steady_over_render"]), "ratio",
+                    f"wall inside the samples after the worker's first over wall inside their Cycles render calls "
+                    f"({_fmt(x['in_samples_over_render'])} with the first)")
             run.row(f"render worker start, {t} thread{'s' if t > 1 else ''}", _fmt(x["start_wall_s"]), "s",
                     f"spawn to SampleRenderer ready; {x['start_cpu_s']:.1f} CPU-s")
             run.row(f"render worker peak RSS, {t} thread{'s' if t > 1 else ''}", _fmt(x["worker_peak_rss_mb"], 0), "MB",

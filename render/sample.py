@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -50,6 +50,22 @@ def object_sample_id(object_id: str, record: dict) -> str:
 
 class RejectedAll(RuntimeError):
     pass
+
+
+@dataclass
+class PendingSample:
+    """A rendered sample whose files are being written on a background thread (while the next
+    sample renders): :meth:`result` waits until they are on disk and returns the render info,
+    or raises what the write raised."""
+
+    index: int
+    info: dict[str, Any]
+    write: Future | None = None
+
+    def result(self) -> dict[str, Any]:
+        if self.write is not None:
+            self.write.result()
+        return self.info
 
 
 @dataclass
@@ -87,12 +103,15 @@ class SampleRenderer:
                                     device=r.device, threads=r.threads)
         self._sampler_lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None
+        self._written: Future | None = None  # the last sample's files being written
         self._ahead: tuple[int, Future] | None = None  # (index, its attempts being prepared)
         self._scene: tuple[int, int, int, Any] | None = None  # (scene id, attempt, seed, SampledScene) last accepted
         self._no_scene: tuple[int, str] | None = None  # (scene id, why) of the last scene no attempt passed
         self._object_files: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def close(self) -> None:
+        if self._written is not None:
+            wait([self._written])  # a sample being written is finished, not cancelled
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
@@ -139,10 +158,12 @@ class SampleRenderer:
         self._ahead = (scene_id, self._background().submit(self._prepare_until_pass, scene_id))
 
     def _background(self) -> ThreadPoolExecutor:
-        """The worker's background threads: the next index's attempts, and the annotations of an
-        accepted scene, both while Cycles renders (its calls release the GIL)."""
+        """The worker's background threads: the next index's attempts, the annotations of an
+        accepted scene, and the last sample's files, all while Cycles renders (its calls release
+        the GIL). One thread each, so none waits behind another; a task only ever waits on one
+        submitted before it (a write on its annotations)."""
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(2, thread_name_prefix="obman-prepare")
+            self._pool = ThreadPoolExecutor(3, thread_name_prefix="obman-prepare")
         return self._pool
 
     def _ahead_take(self, scene_id: int | None) -> list[Prepared]:
@@ -181,12 +202,20 @@ class SampleRenderer:
         return views, vis, reason, render_s, pending
 
     def render_index(self, index: int, prefetch: int | None = None) -> dict[str, Any]:
-        """Render sample ``index``; ``prefetch``: the index rendered next, whose attempts are then
-        sampled on a background thread while this one is in Cycles (the content is the same)."""
+        """Render sample ``index`` and write it; ``prefetch``: the index rendered next, whose attempts
+        are then sampled on a background thread while this one is in Cycles (the content is the same)."""
+        return self.begin_index(index, prefetch).result()
+
+    def begin_index(self, index: int, prefetch: int | None = None) -> PendingSample:
+        """Render sample ``index``; its files are written on a background thread while the caller
+        goes on to the next index (at most one sample is being written at a time)."""
+        before = self._written
         scene_id, view = divmod(index, self.cfg.render.views_per_scene)
         if view == 0:
-            return self._render_scene(index, scene_id, prefetch=prefetch)
-        return self._render_view(index, scene_id, view)
+            info = self._render_scene(index, scene_id, prefetch=prefetch)
+        else:
+            info = self._render_view(index, scene_id, view)
+        return PendingSample(index, info, self._written if self._written is not before else None)
 
     def _render_scene(self, index: int, scene_id: int, write: bool = True,
                       prefetch: int | None = None) -> dict[str, Any]:
@@ -318,6 +347,15 @@ class SampleRenderer:
 
     def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
                pending: tuple[tuple, Future]) -> None:
+        """Start writing an accepted sample on a background thread, once the previous one is
+        written (its error, if any, stays its own: :class:`PendingSample`)."""
+        if self._written is not None:
+            wait([self._written])
+        self._written = self._background().submit(self._write_files, index, attempt, seed, s, views, vis,
+                                                  rejected, pending)
+
+    def _write_files(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
+                     pending: tuple[tuple, Future]) -> None:
         """Write an accepted sample: its files, ObMan's meta and the added annotations ``pending``
         (from :meth:`_annotate`)."""
         a = s.annotations

@@ -63,6 +63,9 @@ class ShardSummary:
     cpu_seconds: float = 0.0
     #: Wall seconds inside the samples (steady state: worker starts and the shard's set-up excluded).
     sample_seconds: float = 0.0
+    #: (count, wall seconds, render-call seconds) of the samples after each renderer's first: its caches
+    #: filled (hand and object textures, meshes, Cycles' kernels), what a long run spends per sample
+    warm_seconds: tuple[int, float, float] = (0, 0.0, 0.0)
     #: (wall, CPU) seconds of each spawned worker's start, to its renderer being ready (none in process).
     worker_starts: list[tuple[float, float]] = field(default_factory=list)
     #: Records this run could not write (a full disk, say): the shard is not known complete.
@@ -109,28 +112,61 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
         _apply(cfg, cfg_dict, "worker")
         renderer = SampleRenderer(cfg, shard["split"])
         queue.put(("ready", -1, {"cpu_seconds": time.process_time()}))
-        for k, i in enumerate(indices):
-            if parent_pid is not None:
-                exit_if_orphaned(parent_pid)  # where prctl is missing: stop at the next sample
-            try:
-                info = _timed_render(renderer, i, indices[k + 1] if k + 1 < len(indices) else None)
+
+        def report(i: int, info: dict | None, exc: BaseException | None) -> None:
+            if exc is None:
                 queue.put(("ok", i, info))
-            except Exception as exc:  # one bad sample is reported, the worker goes on
-                queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"))
+            else:  # one bad sample is reported, the worker goes on
+                tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+                queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{tb}"))
+
+        before = (lambda: exit_if_orphaned(parent_pid)) if parent_pid is not None else None
+        render_in_order(renderer, indices, report, before)  # where prctl is missing: stop at the next sample
         renderer.close()
     except Exception as exc:
         queue.put(("fatal", -1, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"))
     queue.put(("exit", -1, None))
 
 
-def _timed_render(renderer, i: int, then: int | None = None) -> dict:
-    """``renderer.render_index(i)``'s info plus the CPU seconds of this process (every thread, Cycles'
-    included) and the wall seconds it took. ``then``: the index rendered next (its attempts are
-    sampled while this one is in Cycles)."""
-    c0, t0 = time.process_time(), time.perf_counter()
-    info = renderer.render_index(i, prefetch=then)
-    info["cpu_seconds"], info["sample_seconds"] = time.process_time() - c0, time.perf_counter() - t0
-    return info
+def render_in_order(renderer, indices: list[int], report: Callable[[int, dict | None, BaseException | None], None],
+                    before: Callable[[], None] | None = None) -> None:
+    """Render ``indices`` in order with ``renderer`` (a :class:`render.sample.SampleRenderer`), each
+    sample's files written while the next one renders; ``report(index, info, None)`` once a sample
+    is on disk, ``report(index, None, exc)`` when it failed. ``before()`` runs before each sample.
+
+    ``info`` is ``render_index``'s plus the CPU seconds of this process (every thread, Cycles'
+    included) and the wall seconds from this sample's start to the next one's (the wait for the
+    previous sample's files included), so their sums are the loop's; ``first_in_run`` marks the
+    first sample written in this call, the one that fills the renderer's caches."""
+    pending = None  # (PendingSample, CPU and wall clock at its start)
+    cold = True
+
+    def settle(upto: tuple[float, float]) -> None:
+        nonlocal cold
+        p, (c0, t0) = pending
+        try:
+            info = p.result()
+        except Exception as exc:
+            report(p.index, None, exc)
+            return
+        info["cpu_seconds"], info["sample_seconds"] = upto[0] - c0, upto[1] - t0
+        info["first_in_run"], cold = cold, False
+        report(p.index, info, None)
+
+    for k, i in enumerate(indices):
+        if before is not None:
+            before()
+        start = (time.process_time(), time.perf_counter())
+        try:
+            begun = renderer.begin_index(i, prefetch=indices[k + 1] if k + 1 < len(indices) else None)
+        except Exception as exc:
+            begun = None
+            report(i, None, exc)
+        if pending is not None:
+            settle(start)
+        pending = (begun, start) if begun is not None else None
+    if pending is not None:
+        settle((time.process_time(), time.perf_counter()))
 
 
 def render_shard(cfg: Config, shard_id: int, progress: bool = True, in_process: bool = False,
@@ -180,14 +216,16 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
 
         own = renderer is None
         renderer = SampleRenderer(cfg, shard.split) if own else renderer
-        for k, i in enumerate(todo):
-            try:
-                infos[i] = _timed_render(renderer, i, todo[k + 1] if k + 1 < len(todo) else None)
-            except Exception as exc:
+        def report(i: int, info: dict | None, exc: BaseException | None) -> None:
+            if exc is None:
+                infos[i] = info
+            else:
                 failed[i] = f"{type(exc).__name__}: {exc}"
             bar.update(1)
             if on_sample:
                 on_sample(i, i in infos)
+
+        render_in_order(renderer, todo, report)
         if own:
             renderer.close()
     else:
@@ -238,6 +276,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
     bar.close()
     seconds = time.perf_counter() - t0
     render_s = sum(v.get("render_seconds", 0.0) for v in infos.values())
+    warm = [v for v in infos.values() if not v.get("first_in_run")]
     summary = ShardSummary(shard=shard_id, split=shard.split, samples=shard.stop - shard.start, rendered=len(infos),
                            resumed=resumed, rejected_attempts=sum(len(v.get("rejected", [])) for v in infos.values()),
                            failed=sorted(failed), seconds=seconds, render_seconds=render_s,
@@ -246,6 +285,8 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                            prepass_seconds=sum(v.get("prepass_seconds", 0.0) for v in infos.values()),
                            cpu_seconds=sum(v.get("cpu_seconds", 0.0) for v in infos.values()),
                            sample_seconds=sum(v.get("sample_seconds", 0.0) for v in infos.values()),
+                           warm_seconds=(len(warm), sum(v.get("sample_seconds", 0.0) for v in warm),
+                                         sum(v.get("render_seconds", 0.0) for v in warm)),
                            worker_starts=starts)
     failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"
     if failed:

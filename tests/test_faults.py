@@ -135,6 +135,40 @@ def test_disk_full_mid_render_is_reported_in_the_summary(planned, small_disk, ca
     assert "failure record" in text and "could not be written" in text
 
 
+def test_a_sample_written_in_the_background_fails_alone_and_the_next_is_written(planned, tmp_path, monkeypatch):
+    """Each sample's files are written on a background thread while the next one renders: a write
+    that fails is its own sample's failure (not the next one's), and the next sample is written."""
+    import threading
+
+    import render.sample as sample_mod
+    from render.shard import render_shard
+
+    out = tmp_path / "ds"
+    real, threads = sample_mod.write_sample, []
+
+    def write_sample(root, split, index, files, meta):
+        threads.append(threading.current_thread() is threading.main_thread())
+        if index == 0:
+            raise OSError(errno.EIO, "injected write error", str(root))
+        return real(root, split, index, files, meta)
+
+    monkeypatch.setattr(sample_mod, "write_sample", write_sample)
+    s = render_shard(_cfg(planned, out, n=3), 0, progress=False, in_process=True)
+    assert s.failed == [0] and s.rendered == 2, s
+    assert threads == [False, False, False]  # never on the rendering (main) thread
+    assert not _done(out, 0) and _done(out, 1) and _done(out, 2)
+    monkeypatch.setattr(sample_mod, "write_sample", real)
+    rerun = render_shard(_cfg(planned, out, n=3), 0, progress=False, in_process=True)  # renders the failed one
+    assert rerun.rendered == 1 and rerun.resumed == 2 and not rerun.failed
+    assert verify_dataset(out).ok
+
+
+def _done(out: Path, i: int) -> bool:
+    from obman_gen.dataset.layout import sample_paths
+
+    return sample_paths(out, "train", i)["meta"].is_file()
+
+
 # ------------------------------------------------------------------------------------ processes
 def _alive(pid: int) -> bool:
     try:
