@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_path, hand_record, read_grasp_file, write_grasp_file
@@ -103,7 +104,10 @@ def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerPara
     mesh, notes = clean_for_planning(mesh)
     span = hand_span(model)
     check_size(mesh, span if params.max_object_width is None else params.max_object_width)
-    kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
+    # One core per object: a BLAS thread pool only burns the other cores here (its matrices are
+    # 3x3 to 6-D): 14.8 CPU-s against 8.8 on a bottle, the same wall time.
+    with threadpool_limits(limits=1):
+        kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
     stats["mesh_cleaning"] = notes
     if not kept:
         stats["no_grasp_reason"] = no_grasp_reason(mesh, span, stats)

@@ -83,6 +83,9 @@ class SampleRenderer:
     """Everything one worker needs for one split: hand, objects, grasps, backgrounds, engine."""
 
     def __init__(self, cfg: Config, split: str):
+        from render.scheduler import import_bpy
+
+        import_bpy(cfg.render.threads)  # before render.engine imports it: no spare threads spinning
         from render.engine import BlenderEngine
 
         self.cfg, self.split = cfg, split
