@@ -100,11 +100,13 @@ def bench_config(manifests: Path, out: Path, extra: list[str] | tuple[str, ...] 
                               f"paths.assets_dir={json.dumps(str(out.parent / 'assets'))}", *extra])
 
 
-def first_sample_extra(s) -> float:
-    """Wall seconds a render worker's first sample took beyond a warm one (``ShardSummary`` ``s``):
-    its caches filling, a start-up cost like the worker's start (nan without both kinds)."""
+def first_sample_extra(s, cpu: bool = False) -> float:
+    """Wall (or, with ``cpu``, CPU) seconds a render worker's first sample took beyond a warm one
+    (``ShardSummary`` ``s``): its caches filling, a start-up cost like the worker's start (nan
+    without both kinds)."""
     n_warm, warm_wall, _ = s.warm_seconds
     n_first = s.rendered - n_warm
     if n_warm == 0 or n_first <= 0:
         return float("nan")
-    return (s.sample_seconds - warm_wall) / n_first - warm_wall / n_warm
+    total, warm = (s.cpu_seconds, s.warm_cpu_seconds) if cpu else (s.sample_seconds, warm_wall)
+    return (total - warm) / n_first - warm / n_warm

@@ -61,6 +61,10 @@ def render_cpu(manifests: Path, root: Path, n: int, threads: int, size: int = 25
             "in_samples_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else float("nan"),
             "steady_over_render": s.warm_seconds[1] / s.warm_seconds[2] if s.warm_seconds[2] else float("nan"),
             "first_sample_extra_s": first_sample_extra(s),
+            # steady state: the samples after the worker's first (whose extra is a start cost)
+            "warm_cpu_s_per_sample": s.warm_cpu_seconds / s.warm_seconds[0] if s.warm_seconds[0] else s.cpu_seconds / k,
+            "warm_wall_s_per_sample": s.warm_seconds[1] / s.warm_seconds[0] if s.warm_seconds[0] else s.sample_seconds / k,
+            "first_sample_extra_cpu_s": first_sample_extra(s, cpu=True),
             "worker_cpu_s": worker_cpu, "start_wall_s": start_wall, "start_cpu_s": start_cpu,
             "rejected_by": dict(s.rejected_by), "rejected_attempts": s.rejected_attempts,
             "worker_peak_rss_mb": rss.peak_mb(), "recycle_every": cfg.render.recycle_every}
@@ -91,8 +95,8 @@ def cluster_estimate(grasp_cpu_s_per_object: float, render: dict[int, dict], cor
 
     ``render``: {threads: render_cpu(...)}; the thread count with the fewer core-seconds per sample
     is used, each worker holding ``threads`` cores: CPU-s at 1 thread (a dedicated core), threads x
-    wall time (at least the CPU time) above. Worker starts are amortised over
-    ``render.recycle_every`` samples. Objects are whole units: the planning wall time is
+    wall time (at least the CPU time) above, both of the samples after a worker's first. Worker
+    starts and the first sample's extra are amortised over ``render.recycle_every`` samples. Objects are whole units: the planning wall time is
     ceil(objects / cores) rounds of the mean per-object time (one core each).
     """
     def core_s(t: int) -> float:
@@ -100,8 +104,11 @@ def cluster_estimate(grasp_cpu_s_per_object: float, render: dict[int, dict], cor
         # time is not used: other jobs share it). t threads hold t cores for the wall time, at least
         # the CPU time (the serial parts leave the other cores idle).
         r = render[t]
-        start = (r["start_cpu_s"] if math.isfinite(r["start_cpu_s"]) else 0.0) / max(r["recycle_every"], 1)
-        work = r["cpu_s_per_sample"] if t == 1 else max(r["cpu_s_per_sample"], t * r["wall_s_per_sample"])
+        # A worker's start and its first sample's extra (caches filling) are paid once per worker.
+        once = sum(x for x in (r["start_cpu_s"], r["first_sample_extra_cpu_s"]) if math.isfinite(x))
+        start = once / max(r["recycle_every"], 1)
+        cpu, wall = r["warm_cpu_s_per_sample"], r["warm_wall_s_per_sample"]
+        work = cpu if t == 1 else max(cpu, t * wall)
         return work + start
 
     t = min(render, key=core_s)
@@ -122,7 +129,8 @@ def describe(g: dict, render: dict[int, dict], est: Estimate, cores: int) -> lis
     lines = [f"grasp planning: {g['cpu_s_per_object']:.1f} CPU-s/object ({g['objects']} procedural objects, "
              f"default-config planner, 1 process; wall {g['wall_s_per_object']:.1f} s/object)"]
     for t, r in sorted(render.items()):
-        lines.append(f"render, {t} Cycles thread{'s' if t > 1 else ''}: {r['cpu_s_per_sample']:.2f} CPU-s/sample, "
+        lines.append(f"render, {t} Cycles thread{'s' if t > 1 else ''}: {r['warm_cpu_s_per_sample']:.2f} CPU-s/sample "
+                     f"after the worker's first ({r['cpu_s_per_sample']:.2f} with it), "
                      f"{r['wall_s_per_sample']:.2f} s/sample wall ({r['cycles_s_per_sample']:.2f} in Cycles' render "
                      f"calls, steady-state pipeline/render-call {r['steady_over_render']:.2f} after the worker's first sample, "
                      f"{r['in_samples_over_render']:.2f} with it, whose extra is {r['first_sample_extra_s']:.1f} s); worker start "
@@ -139,7 +147,7 @@ def describe(g: dict, render: dict[int, dict], est: Estimate, cores: int) -> lis
         "a render worker per core at 1 Cycles thread, its core-seconds = its CPU-seconds, or per two cores at 2 "
         "threads, 2 x its wall time, whichever is cheaper per sample), no idle cores except planning's last "
         f"round (ceil({OBMAN_OBJECTS}/{cores}) rounds of the mean object), no I/O, queueing or node start cost, "
-        "worker starts amortised over render.recycle_every samples; procedural objects stand for ShapeNet's "
+        "worker starts and first samples amortised over render.recycle_every samples; procedural objects stand for ShapeNet's "
         "(scanned meshes planned 1.5-1.8x slower in issue 15's figures), rejection rates as measured on these "
         "few samples; CPU only (no GPU was measured: bench/gpu_cycles.py is written, not run)",
     ]

@@ -245,8 +245,9 @@ def main(argv=None) -> int:
         run.row("grasp planning CPU", _fmt(c["grasps"]["cpu_s_per_object"], 1), "CPU-s/object",
                 f"getrusage (self + children) over the grasp planning above, {c['grasps']['objects']} objects")
         for t, x in sorted(c["render"].items()):
-            run.row(f"render CPU, {t} Cycles thread{'s' if t > 1 else ''}", _fmt(x["cpu_s_per_sample"]), "CPU-s/sample",
-                    f"worker process_time inside samples, {x['rendered']}/{x['samples']} samples at 256², body on, "
+            run.row(f"render CPU, {t} Cycles thread{'s' if t > 1 else ''}", _fmt(x["warm_cpu_s_per_sample"]), "CPU-s/sample",
+                    f"worker process_time inside the samples after its first ({x['cpu_s_per_sample']:.2f} with it), "
+                    f"{x['rendered']}/{x['samples']} samples at 256², body on, "
                     f"worker start excluded; {x['wall_s_per_sample']:.2f} s/sample wall, "
                     f"{x['cycles_s_per_sample']:.2f} in Cycles, pre-pass {1e3 * x['prepass_s_per_sample']:.0f} ms")
             run.row(f"render steady-state pipeline/render-call time, {t} thread{'s' if t > 1 else ''}",

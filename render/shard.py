@@ -66,6 +66,8 @@ class ShardSummary:
     #: (count, wall seconds, render-call seconds) of the samples after each renderer's first: its caches
     #: filled (hand and object textures, meshes, Cycles' kernels), what a long run spends per sample
     warm_seconds: tuple[int, float, float] = (0, 0.0, 0.0)
+    #: CPU seconds of those warm samples (all threads of their process)
+    warm_cpu_seconds: float = 0.0
     #: (wall, CPU) seconds of each spawned worker's start, to its renderer being ready (none in process).
     worker_starts: list[tuple[float, float]] = field(default_factory=list)
     #: Records this run could not write (a full disk, say): the shard is not known complete.
@@ -287,6 +289,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                            sample_seconds=sum(v.get("sample_seconds", 0.0) for v in infos.values()),
                            warm_seconds=(len(warm), sum(v.get("sample_seconds", 0.0) for v in warm),
                                          sum(v.get("render_seconds", 0.0) for v in warm)),
+                           warm_cpu_seconds=sum(v.get("cpu_seconds", 0.0) for v in warm),
                            worker_starts=starts)
     failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"
     if failed:
