@@ -100,13 +100,28 @@ def bench_config(manifests: Path, out: Path, extra: list[str] | tuple[str, ...] 
                               f"paths.assets_dir={json.dumps(str(out.parent / 'assets'))}", *extra])
 
 
-def first_sample_extra(s, cpu: bool = False) -> float:
-    """Wall (or, with ``cpu``, CPU) seconds a render worker's first sample took beyond a warm one
-    (``ShardSummary`` ``s``): its caches filling, a start-up cost like the worker's start (nan
-    without both kinds)."""
-    n_warm, warm_wall, _ = s.warm_seconds
-    n_first = s.rendered - n_warm
-    if n_warm == 0 or n_first <= 0:
-        return float("nan")
-    total, warm = (s.cpu_seconds, s.warm_cpu_seconds) if cpu else (s.sample_seconds, warm_wall)
-    return (total - warm) / n_first - warm / n_warm
+def steady_figures(s) -> dict[str, float]:
+    """A render ``ShardSummary`` ``s``'s steady-state figures (the samples after each worker's first,
+    whose caches are filled), next to the ones with that first sample:
+
+    * ``steady_over_render`` / ``in_samples_over_render``: wall inside the samples over wall inside
+      their Cycles render calls, without / with the first sample;
+    * ``warm_cpu_s_per_sample``, ``warm_wall_s_per_sample``: CPU and wall seconds per warm sample
+      (all samples' figures when none is warm);
+    * ``first_sample_extra_s``, ``first_sample_extra_cpu_s``: the seconds a first sample took beyond
+      a warm one, a start-up cost like the worker's start (nan without both kinds).
+    """
+    nan = float("nan")
+    k, n_warm, n_first = max(s.rendered, 1), s.warm_samples, s.rendered - s.warm_samples
+
+    def extra(total: float, warm: float) -> float:
+        return (total - warm) / n_first - warm / n_warm if n_warm and n_first > 0 else nan
+
+    return {
+        "in_samples_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else nan,
+        "steady_over_render": s.warm_sample_seconds / s.warm_render_seconds if s.warm_render_seconds else nan,
+        "warm_cpu_s_per_sample": s.warm_cpu_seconds / n_warm if n_warm else s.cpu_seconds / k,
+        "warm_wall_s_per_sample": s.warm_sample_seconds / n_warm if n_warm else s.sample_seconds / k,
+        "first_sample_extra_s": extra(s.sample_seconds, s.warm_sample_seconds),
+        "first_sample_extra_cpu_s": extra(s.cpu_seconds, s.warm_cpu_seconds),
+    }

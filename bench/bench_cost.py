@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _benchutil import ChildPeakRSS, first_sample_extra  # noqa: E402
+from _benchutil import ChildPeakRSS, steady_figures  # noqa: E402
 
 #: ObMan (Hasson et al. 2019): 141K train images, 6K val and 6K test; 2,772 ShapeNet objects, 2 grasps each.
 OBMAN_SAMPLES = {"train": 141_000, "val": 6_000, "test": 6_000}
@@ -58,13 +58,7 @@ def render_cpu(manifests: Path, root: Path, n: int, threads: int, size: int = 25
     return {"threads": threads, "samples": s.samples, "rendered": s.rendered, "failed": len(s.failed),
             "cpu_s_per_sample": s.cpu_seconds / k, "wall_s_per_sample": s.sample_seconds / k,
             "cycles_s_per_sample": s.render_seconds / k, "prepass_s_per_sample": s.prepass_seconds / k,
-            "in_samples_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else float("nan"),
-            "steady_over_render": s.warm_seconds[1] / s.warm_seconds[2] if s.warm_seconds[2] else float("nan"),
-            "first_sample_extra_s": first_sample_extra(s),
-            # steady state: the samples after the worker's first (whose extra is a start cost)
-            "warm_cpu_s_per_sample": s.warm_cpu_seconds / s.warm_seconds[0] if s.warm_seconds[0] else s.cpu_seconds / k,
-            "warm_wall_s_per_sample": s.warm_seconds[1] / s.warm_seconds[0] if s.warm_seconds[0] else s.sample_seconds / k,
-            "first_sample_extra_cpu_s": first_sample_extra(s, cpu=True),
+            **steady_figures(s),
             "worker_cpu_s": worker_cpu, "start_wall_s": start_wall, "start_cpu_s": start_cpu,
             "rejected_by": dict(s.rejected_by), "rejected_attempts": s.rejected_attempts,
             "worker_peak_rss_mb": rss.peak_mb(), "recycle_every": cfg.render.recycle_every}
@@ -96,8 +90,9 @@ def cluster_estimate(grasp_cpu_s_per_object: float, render: dict[int, dict], cor
     ``render``: {threads: render_cpu(...)}; the thread count with the fewer core-seconds per sample
     is used, each worker holding ``threads`` cores: CPU-s at 1 thread (a dedicated core), threads x
     wall time (at least the CPU time) above, both of the samples after a worker's first. Worker
-    starts and the first sample's extra are amortised over ``render.recycle_every`` samples. Objects are whole units: the planning wall time is
-    ceil(objects / cores) rounds of the mean per-object time (one core each).
+    starts and the first sample's extra are amortised over ``render.recycle_every`` samples.
+    Objects are whole units: the planning wall time is ceil(objects / cores) rounds of the mean
+    per-object time (one core each).
     """
     def core_s(t: int) -> float:
         # One thread on a dedicated core: its core-seconds are its CPU-seconds (this machine's wall

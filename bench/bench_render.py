@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from _benchutil import ChildPeakRSS, bench_config, first_sample_extra, rss_mb  # noqa: E402
+from _benchutil import ChildPeakRSS, bench_config, rss_mb, steady_figures  # noqa: E402
 
 
 def plan_reduced(root: Path) -> Path:
@@ -68,9 +68,7 @@ def measure(n_samples: int = 20, size: int = 256, bodies=(False, True), manifest
                 "s_per_sample": s.seconds / max(s.rendered, 1),
                 "cycles_s_per_sample": s.render_seconds / max(s.rendered, 1),
                 "pipeline_over_render": s.seconds / s.render_seconds if s.render_seconds else float("nan"),
-                "in_samples_over_render": s.sample_seconds / s.render_seconds if s.render_seconds else float("nan"),
-                "steady_over_render": s.warm_seconds[1] / s.warm_seconds[2] if s.warm_seconds[2] else float("nan"),
-            "first_sample_extra_s": first_sample_extra(s),
+                **steady_figures(s),
                 "worker_start_s": s.worker_starts[0][0] if s.worker_starts else float("nan"),
                 "rejected_by": dict(s.rejected_by), "prepass_s_per_sample": s.prepass_seconds / max(s.rendered, 1),
                 "rejected_attempts": s.rejected_attempts, "n_attempts": rec["n_attempts"],

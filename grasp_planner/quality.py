@@ -252,16 +252,14 @@ def epsilon_volume(
     return wrench_space_quality(friction_cone_wrenches(points, normals, center, max_radius, mu, n_edges, tangents))
 
 
-def wrench_space_quality(w: np.ndarray, joggle: bool = False,
-                         upper_bound: float | None = None) -> tuple[float, float]:
+def wrench_space_quality(w: np.ndarray, joggle: bool = False) -> tuple[float, float]:
     """:func:`epsilon_volume` of given wrenches (M, 6) (as :func:`friction_cone_wrenches` makes
     them): a search builds the wrenches of many candidate grasps in one call, then rates each.
 
     ``joggle=True`` runs qhull on joggled input first (``QJ``): about 2x faster in 6-D, with
     epsilon and volume within ~1e-8 relative of the exact hull (measured: 4.5e-9). Good for
-    ranking many candidates; recompute the ones kept without it. ``upper_bound``: the
-    :func:`epsilon_upper_bound` of ``w`` when the caller has it already."""
-    if (epsilon_upper_bound(w) if upper_bound is None else upper_bound) <= 0:
+    ranking many candidates; recompute the ones kept without it."""
+    if epsilon_upper_bound(w) <= 0:
         return _NO_CLOSURE
     if w.shape[0] > 40 and origin_outside_hull(w):  # below ~40 wrenches qhull is as cheap as the LP
         return _NO_CLOSURE

@@ -25,12 +25,8 @@ def import_bpy(threads: int = 0) -> ModuleType:
     """``import bpy`` with Blender's scheduler sized for ``threads`` CPUs (0: every CPU the process
     may use). A no-op beyond the import when bpy is imported already (its scheduler has its size)
     or the platform has no CPU affinity."""
-    if "bpy" in sys.modules or threads <= 0 or not hasattr(os, "sched_setaffinity"):
-        import bpy
-
-        return bpy
-    full = os.sched_getaffinity(0)
-    if threads >= len(full):
+    full = os.sched_getaffinity(0) if hasattr(os, "sched_setaffinity") else set()
+    if "bpy" in sys.modules or not 0 < threads < len(full):
         import bpy
 
         return bpy

@@ -63,10 +63,11 @@ class ShardSummary:
     cpu_seconds: float = 0.0
     #: Wall seconds inside the samples (steady state: worker starts and the shard's set-up excluded).
     sample_seconds: float = 0.0
-    #: (count, wall seconds, render-call seconds) of the samples after each renderer's first: its caches
-    #: filled (hand and object textures, meshes, Cycles' kernels), what a long run spends per sample
-    warm_seconds: tuple[int, float, float] = (0, 0.0, 0.0)
-    #: CPU seconds of those warm samples (all threads of their process)
+    #: The samples after each renderer's first (its caches filled: textures, meshes, Cycles' kernels),
+    #: what a long run spends per sample: how many, and their wall, render-call and CPU seconds.
+    warm_samples: int = 0
+    warm_sample_seconds: float = 0.0
+    warm_render_seconds: float = 0.0
     warm_cpu_seconds: float = 0.0
     #: (wall, CPU) seconds of each spawned worker's start, to its renderer being ready (none in process).
     worker_starts: list[tuple[float, float]] = field(default_factory=list)
@@ -122,8 +123,9 @@ def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: 
                 tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
                 queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{tb}"))
 
+        # where prctl is missing: stop at the next sample
         before = (lambda: exit_if_orphaned(parent_pid)) if parent_pid is not None else None
-        render_in_order(renderer, indices, report, before)  # where prctl is missing: stop at the next sample
+        render_in_order(renderer, indices, report, before)
         renderer.close()
     except Exception as exc:
         queue.put(("fatal", -1, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"))
@@ -287,8 +289,9 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                            prepass_seconds=sum(v.get("prepass_seconds", 0.0) for v in infos.values()),
                            cpu_seconds=sum(v.get("cpu_seconds", 0.0) for v in infos.values()),
                            sample_seconds=sum(v.get("sample_seconds", 0.0) for v in infos.values()),
-                           warm_seconds=(len(warm), sum(v.get("sample_seconds", 0.0) for v in warm),
-                                         sum(v.get("render_seconds", 0.0) for v in warm)),
+                           warm_samples=len(warm),
+                           warm_sample_seconds=sum(v.get("sample_seconds", 0.0) for v in warm),
+                           warm_render_seconds=sum(v.get("render_seconds", 0.0) for v in warm),
                            warm_cpu_seconds=sum(v.get("cpu_seconds", 0.0) for v in warm),
                            worker_starts=starts)
     failed_path = out / "shards" / f"shard_{shard_id:04d}.failed.json"

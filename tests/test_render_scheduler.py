@@ -17,8 +17,11 @@ _PROBE = r"""
 import ctypes, json, os, sys
 from render.scheduler import import_bpy
 import_bpy(int(sys.argv[1]))
-path = next(l.split()[-1] for l in open("/proc/self/maps") if "libtbb.so" in l)
-f = getattr(ctypes.CDLL(path), "_ZN3tbb6detail2r115max_concurrencyEPKNS0_2d115task_arena_baseE")
+path = next((l.split()[-1] for l in open("/proc/self/maps") if "libtbb.so" in l), None)
+f = getattr(ctypes.CDLL(path), "_ZN3tbb6detail2r115max_concurrencyEPKNS0_2d115task_arena_baseE", None) if path else None
+if f is None:
+    print("PROBE_SKIP no oneTBB max_concurrency in this bpy (" + str(path) + ")")
+    sys.exit(0)
 f.restype, f.argtypes = ctypes.c_int, [ctypes.c_void_p]
 masks = [sorted(os.sched_getaffinity(int(t))) for t in os.listdir("/proc/self/task")]
 print("PROBE " + json.dumps({"concurrency": f(None), "masks": masks}))
@@ -28,11 +31,11 @@ print("PROBE " + json.dumps({"concurrency": f(None), "masks": masks}))
 def _probe(threads: int) -> dict:
     out = subprocess.run([sys.executable, "-c", _PROBE, str(threads)], capture_output=True, text=True, timeout=120,
                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    skip = next((x for x in out.stdout.splitlines() if x.startswith("PROBE_SKIP ")), None)
+    if skip is not None:
+        pytest.skip(skip[len("PROBE_SKIP "):])
     line = next((x for x in out.stdout.splitlines() if x.startswith("PROBE ")), None)
-    if line is None:
-        if "max_concurrency" in out.stderr or "libtbb" in out.stderr or "StopIteration" in out.stderr:
-            pytest.skip(f"this bpy's TBB cannot be probed: {out.stderr[-300:]}")
-        raise AssertionError(out.stderr[-3000:])
+    assert line is not None, out.stderr[-3000:]
     return json.loads(line[len("PROBE "):])
 
 
