@@ -55,9 +55,8 @@ def part_distances(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarr
     of the cost, and a touch test needs only the distances)."""
     v = hand.pose_vertices(R, P)
     sd = fld.signed_distance(v)
-    dmin = np.full((R.shape[0], N_PARTS), np.inf)
-    for j in range(N_PARTS):
-        dmin[:, j] = sd[:, hand.part_of_vertex == j].min(axis=1)
+    order, starts = hand.vertices_by_part
+    dmin = np.minimum.reduceat(sd[:, order], starts, axis=1)
     if not inside:
         return dmin, None
     return dmin, hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005, tree=fld.collision_tree)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from grasp_planner.object_field import ObjectField
-from grasp_planner.quality import friction_cone_wrenches, wrench_space_quality
+from grasp_planner.quality import certainly_open, friction_cone_wrenches, wrench_space_quality
 from grasp_planner.rigid_hand import RigidHand
 
 
@@ -54,11 +54,17 @@ def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.nda
         # Every candidate's cone wrenches in one call (each contact's rows are its own), then each rated.
         w = friction_cone_wrenches(q[bi, ci], n[bi, ci], field.center_mass, field.max_radius, params.mu,
                                    n_edges=params.n_edges_search)
-        ends = np.cumsum(counts) * params.n_edges_search
-        for b, stop, c in zip(rows, ends, counts):
-            eps, _ = wrench_space_quality(w[stop - c * params.n_edges_search:stop])
-            if eps > 0:
-                e[b] -= params.w_quality * eps
+        # The cheap closure tests batched over the candidates with as many contacts (most end
+        # there), the hulls one candidate at a time for the rest.
+        m = params.n_edges_search
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]) * m
+        for c in np.unique(counts):
+            group = np.flatnonzero(counts == c)
+            sets = w[starts[group, None] + np.arange(c * m)]  # (G, c*m, 6)
+            for g in group[~certainly_open(sets)]:
+                eps, _ = wrench_space_quality(w[starts[g]:starts[g] + counts[g] * m])
+                if eps > 0:
+                    e[rows[g]] -= params.w_quality * eps
     return e, n_close
 
 

@@ -111,8 +111,8 @@ class RigidHand:
                             parts: list[int] | None = None, tree=None) -> np.ndarray:
         """(B,16) count of ``points`` (N,3) inside each posed part hull (shrunk by ``margin`` m).
 
-        Points are first culled by each part's bounding sphere, so only the few near a
-        part meet its face planes. ``tree``: an optional ``cKDTree`` of ``points`` (the
+        Points are first culled by each part's bounding sphere, then by its rest-frame bounding
+        box, so only the few near a part meet its face planes. ``tree``: an optional ``cKDTree`` of ``points`` (the
         object's collision points are queried thousands of times); with it the culling is a
         ball query per posed part instead of a (B,N) distance matrix, with the same result.
         """
@@ -132,14 +132,21 @@ class RigidHand:
             d2 = (points * points).sum(1)[None] - 2.0 * c @ points.T + (c * c).sum(1)[:, None]
             flat, ni = np.nonzero(d2 < np.tile(self.hull_radii[js], B)[:, None] ** 2)
             bi, ki = np.divmod(flat, len(js))
-        for k in np.unique(ki):
-            sel = ki == k
-            j, b, n = int(js[k]), bi[sel], ni[sel]
-            # Bring the candidate points into the part's rest frame instead of moving every plane.
-            local = np.einsum("kji,kj->ki", R[b, j], points[n] - P[b, j]) + self.rest_joints[j]
-            planes = self.hulls[j].planes
-            inside = (local @ planes[:, :3].T + planes[:, 3]).max(axis=1) < -margin
-            counts[:, j] = np.bincount(b[inside], minlength=B)
+        # Every candidate point in its part's rest frame (one gather for all parts), then the
+        # part's rest bounding box: the sphere of a flat palm holds many points its hull does not,
+        # and the box rejects most of them before the (palm: 200-odd) face planes are met.
+        j = js[ki]
+        local = np.einsum("kji,kj->ki", R[bi, j], points[ni] - P[bi, j]) + self.rest_joints[j]
+        lo, hi = self.hull_boxes
+        box = np.all((local > lo[j]) & (local < hi[j]), axis=1)
+        bi, ki, j, local = bi[box], ki[box], j[box], local[box]
+        order = np.argsort(ki, kind="stable")
+        bounds = np.searchsorted(ki[order], np.arange(len(js) + 1))
+        for k in np.flatnonzero(np.diff(bounds)):
+            sel = order[bounds[k]:bounds[k + 1]]
+            planes = self.hulls[int(js[k])].planes
+            inside = (local[sel] @ planes[:, :3].T + planes[:, 3]).max(axis=1) < -margin
+            counts[:, js[k]] = np.bincount(bi[sel][inside], minlength=B)
         return counts
 
     @property
@@ -154,6 +161,23 @@ class RigidHand:
     def hull_radii(self) -> np.ndarray:
         self.hull_centres
         return self._hull_radii
+
+    @property
+    def vertices_by_part(self) -> tuple[np.ndarray, np.ndarray]:
+        """Vertex ids sorted by part (V,) and where each part's run starts (16,): per-part
+        reductions in one ``np.ufunc.reduceat`` call."""
+        if not hasattr(self, "_vertices_by_part"):
+            order = np.argsort(self.part_of_vertex, kind="stable")
+            self._vertices_by_part = (order, np.searchsorted(self.part_of_vertex[order], np.arange(N_PARTS)))
+        return self._vertices_by_part
+
+    @property
+    def hull_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(16,3) lower and upper corners of each part hull's bounding box, rest frame (m)."""
+        if not hasattr(self, "_hull_boxes"):
+            self._hull_boxes = (np.array([h.verts.min(0) for h in self.hulls]),
+                                np.array([h.verts.max(0) for h in self.hulls]))
+        return self._hull_boxes
 
 
 def _virtual_contacts(model: HandModel, verts: np.ndarray, part: np.ndarray,

@@ -405,3 +405,31 @@ def test_projection_test_never_rejects_a_force_closure_grasp() -> None:
             rejected += 1
             assert eps <= 1e-9
     assert closure >= 5 and rejected >= 10, (closure, rejected)
+
+
+def test_batched_cheap_tests_agree_with_one_set_at_a_time_and_never_reject_closure() -> None:
+    """certainly_open over a batch gives each set's own answer, marks every set whose exact
+    epsilon is positive as open, and ends the flat and one-sided sets (as the search needs)."""
+    from grasp_planner.quality import certainly_open
+
+    rng = np.random.default_rng(5)
+    sets, eps = [], []
+    for trial in range(80):
+        normals = rng.normal(size=(4, 3))
+        if trial % 4 == 0:
+            normals[:, 2] = np.abs(normals[:, 2]) + 4.0  # all pushing one way
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        points = 0.04 * normals + rng.normal(scale=0.006, size=(4, 3))
+        if trial % 4 == 1:  # contacts on one line through the centre: no torque about it (rank 5)
+            normals = normals[0] * np.array([1.0, -1.0, 1.0, -1.0])[:, None]
+            points = 0.04 * normals * np.array([1.0, 1.0, 0.5, 0.5])[:, None]
+        w = friction_cone_wrenches(points, normals, np.zeros(3), 0.05, 0.5, 4)
+        sets.append(w)
+        eps.append(quality.wrench_space_quality(w)[0])
+    batch = certainly_open(np.stack(sets))
+    assert batch.tolist() == [bool(certainly_open(w[None])[0]) for w in sets]
+    eps = np.asarray(eps)
+    assert not batch[eps > 0].any()
+    assert (eps > 0).sum() >= 5 and batch.sum() >= 30, ((eps > 0).sum(), batch.sum())
+    assert batch[0::4].all() and batch[1::4].all()  # one-sided, and flat
+    assert certainly_open(np.zeros((3, 6, 6))).all()  # fewer than 7 wrenches
