@@ -191,9 +191,11 @@ def _exact_distances(geo: "_TriangleSet", q: np.ndarray, ub: np.ndarray) -> np.n
     big_thr = geo.big_thr
     big, small = geo.big, geo.small
     if len(big):
-        pi = np.repeat(np.arange(n), len(big))
-        ti = np.tile(big, n)
-        _pair_distances(q, tris, pi, ti, best)
+        # Big triangles are not in the ball query's tree; their bounding spheres still prune them.
+        for s in range(0, n, 4096):
+            gap = np.linalg.norm(q[s:s + 4096, None] - cen[big][None], axis=2) - rad[big][None]
+            pi, bj = np.nonzero(gap <= best[s:s + 4096, None])
+            _pair_distances(q, tris, pi + s, big[bj], best)
     if len(small):
         pi, local = ball_pairs(geo.stree, q, best + big_thr)
         if len(pi):

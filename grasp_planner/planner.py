@@ -143,16 +143,25 @@ def _skinned_contact_inputs(verts: np.ndarray, fld: ObjectField, mesh: trimesh.T
     """Field queries and exact surface distances for posed hands (B,V,3), metres.
 
     The exact distance is computed only where the field says a vertex is near
-    (sd < tol + one sample spacing); elsewhere it is inf. Returns sd (B,V), q (B,V,3),
-    n (B,V,3), exact (B,V).
+    (sd < tol + one sample spacing); elsewhere it is inf. The closest sample and its normal
+    are looked up only where the exact distance is below ``tol`` (the vertices a contact can
+    use; zeros elsewhere): most of a hand is centimetres away, where a nearest-sample query
+    costs the most. Returns sd (B,V), q (B,V,3), n (B,V,3), exact (B,V).
     """
     from grasp_planner.penetration import surface_distance
 
-    sd, q, n = fld.query(verts)
+    near_below = tol + fld.spacing
+    # The grid answers "not near" exactly (signed_distance's ``below``); the band is refined.
+    sd = fld.signed_distance(verts, below=near_below)
     exact = np.full(sd.shape, np.inf)
-    near = sd < tol + fld.spacing
+    near = sd < near_below
     if near.any():
         exact[near] = surface_distance(mesh.vertices, mesh.faces, verts[near])
+    q, n = np.zeros(verts.shape), np.zeros(verts.shape)
+    touching = exact < tol
+    if touching.any():
+        _, idx = fld.tree.query(verts[touching], workers=1)
+        q[touching], n[touching] = fld.samples[idx], fld.normals[idx]
     return sd, q, n, exact
 
 
