@@ -1,11 +1,11 @@
 """Planner A/B: this checkout against another git revision, on the same procedural objects.
 
 Each side plans the same objects (same seeds, the default configuration's planner, one core)
-in its own process, one side after the other, so both see the same machine. Prints CPU and
+in its own process, the sides alternating over a few rounds, so both see the same machine. Prints CPU and
 wall seconds per object and the kept grasps' epsilon, volume, G, penetration and simulated
 displacement of both sides, and whether the kept grasps are identical.
 
-    python bench/bench_planner_ab.py [REF] [CATEGORY,...]   # REF default: HEAD~1
+    python bench/bench_planner_ab.py [REF] [CATEGORY,...] [ROUNDS]   # HEAD~1, bottle,can,mug, 2
 
 CPU seconds are the figure to compare on a shared machine (wall time follows the load).
 """
@@ -75,6 +75,7 @@ def _summary(r: dict) -> str:
 def main() -> None:
     ref = sys.argv[1] if len(sys.argv) > 1 else "HEAD~1"
     cats = sys.argv[2] if len(sys.argv) > 2 else "bottle,can,mug"
+    rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 2
     with tempfile.TemporaryDirectory(prefix="ab_ref_") as tmp:
         other = Path(tmp) / "ref"
         made = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q", "--detach", str(other), ref],
@@ -83,15 +84,36 @@ def main() -> None:
             print(f"planner A/B skipped: cannot check out {ref!r} ({made.stderr.strip()[:200]})")
             return
         try:
-            here = _run_side(ROOT, cats)
-            there = _run_side(other, cats)
+            # Alternate the sides and keep each one's least CPU: on a shared machine a
+            # neighbour's burst inflates one run's CPU time (caches, memory bandwidth) by 20-30%.
+            runs = {"here": [], "there": []}
+            for _ in range(rounds):
+                runs["here"].append(_run_side(ROOT, cats))
+                runs["there"].append(_run_side(other, cats))
+            here, there = (min(runs[k], key=lambda r: r["cpu"]) for k in ("here", "there"))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=False)
-    print(f"objects: {cats} (one per category, seeds from base seed 0)")
+    print(f"objects: {cats} (one per category, seeds from base seed 0); least CPU of {rounds} alternating rounds")
     print(f"this checkout: {_summary(here)}")
     print(f"{ref}: {_summary(there)}")
-    print(f"CPU speed-up: {there['cpu'] / max(here['cpu'], 1e-9):.2f}x; kept grasps identical: "
-          f"{here['grasps'] == there['grasps']}")
+    print(f"CPU speed-up: {there['cpu'] / max(here['cpu'], 1e-9):.2f}x; kept grasps: {_compare(here, there)}")
+
+
+def _compare(a: dict, b: dict) -> str:
+    """'identical', 'the same within R' (largest relative difference of any figure: the joggled
+    ranking hull rounds differently from one revision to another), or 'different'."""
+    if a["grasps"] == b["grasps"]:
+        return "identical"
+    if len(a["grasps"]) != len(b["grasps"]):
+        return "different"
+    worst = 0.0
+    for x, y in zip(a["grasps"], b["grasps"]):
+        for k in x:
+            if (x[k] is None) != (y[k] is None):
+                return "different"
+            if x[k] is not None:
+                worst = max(worst, abs(x[k] - y[k]) / max(abs(x[k]), abs(y[k]), 1e-12))
+    return f"the same within {worst:.1e} relative" if worst < 1e-6 else f"different (up to {worst:.1e} relative)"
 
 
 if __name__ == "__main__":
