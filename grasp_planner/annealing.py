@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from grasp_planner.eigengrasp import EigengraspBasis
-from grasp_planner.energy import EnergyParams, collides, contact_energy
+from grasp_planner.energy import EnergyParams, collides, contact_energy, contact_energy_terms
 from grasp_planner.object_field import ObjectField
 from grasp_planner.rigid_hand import RigidHand, local_rotations
 
@@ -125,12 +125,26 @@ def anneal(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.ra
         new_c = Rotation.from_rotvec(prop.rotvec).apply(centre - J0)
         prop.trans += old_c - new_c
         Rp, Pp = pose_hand(hand, basis, prop)
-        Ep, _ = contact_energy(hand, fld, Rp, Pp, params.energy)
+        Ep, _, quality = contact_energy_terms(hand, fld, Rp, Pp, params.energy)
+        u = rng.random(n)
+
+        def metropolis(energy: np.ndarray) -> np.ndarray:
+            return (energy < E) | (u < np.exp(-(energy - E) / T))
+
+        # The quality term only lowers a proposal's energy: one Metropolis accepts without it is
+        # accepted with it, and its (dear) epsilon matters only if the proposal is collision-free.
+        sure = metropolis(Ep)[quality.rows]
+        later, now = quality.rows[sure], quality.rows[~sure]
+        if len(now):
+            Ep[now] -= quality.bonus(now)
         # Metropolis first: only the proposals it would accept need the (dearer) collision test.
-        accept = (Ep < E) | (rng.random(n) < np.exp(-(Ep - E) / T))
+        accept = metropolis(Ep)
         test = np.flatnonzero(accept)
         if len(test):
             accept[test] = ~collides(hand, fld, Rp[test], Pp[test], vertex_ids=coll_ids)
+        later = later[accept[later]]
+        if len(later):
+            Ep[later] -= quality.bonus(later)
         s.rotvec[accept], s.trans[accept], s.amp[accept] = prop.rotvec[accept], prop.trans[accept], prop.amp[accept]
         E = np.where(accept, Ep, E)
         hist_E.append(E.copy())

@@ -31,9 +31,38 @@ class EnergyParams:
     max_quality_contacts: int = 4
 
 
-def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
-                   params: EnergyParams, with_quality: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(B,) energies and (B,) number of close virtual contacts for posed hands (R,P)."""
+@dataclass
+class QualityTerm:
+    """The potential-quality part of a batch's contact energy, rated on demand.
+
+    ``rows`` (R,): the hands of the batch with ``min_close`` close contacts that the cheap
+    closure tests could not prove open; :meth:`bonus` rates some of them (their 6-D hulls are
+    the dear part), so a search rates only the hands whose energy it will use.
+    """
+
+    rows: np.ndarray  # (R,) batch rows
+    wrenches: np.ndarray  # (sum of counts * m, 6) every row's cone wrenches, row after row
+    starts: np.ndarray  # (R,) first wrench of each row
+    counts: np.ndarray  # (R,) contacts of each row
+    m: int  # cone edges per contact
+    w_quality: float
+
+    def bonus(self, which: np.ndarray) -> np.ndarray:
+        """(len(which),) energy that batch rows ``which`` (a subset of ``rows``) lose to their
+        potential quality: ``w_quality`` x epsilon where positive, else 0."""
+        at = np.searchsorted(self.rows, which)
+        out = np.zeros(len(which))
+        for k, g in enumerate(at):
+            eps, _ = wrench_space_quality(self.wrenches[self.starts[g]:self.starts[g] + self.counts[g] * self.m])
+            if eps > 0:
+                out[k] = self.w_quality * eps
+        return out
+
+
+def contact_energy_terms(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
+                         params: EnergyParams) -> tuple[np.ndarray, np.ndarray, QualityTerm]:
+    """(B,) contact energies without the quality term, (B,) number of close virtual contacts,
+    and the quality term (energy = first - term's bonus on its rows) for posed hands (R,P)."""
     pts = hand.pose_vertices(R, P, hand.virtual_contacts)  # (B,C,3)
     pads = np.einsum("bcij,cj->bci", R[:, hand.vc_part], hand.pad_dirs[hand.vc_part])
     sd, q, n = field.query(pts)
@@ -42,29 +71,35 @@ def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.nda
     e = (d / params.d0 + params.w_align * align).mean(axis=1)
     close = (d < params.close_dist) & (align < 0.7)
     n_close = close.sum(axis=1)
-    rows = np.flatnonzero(n_close >= params.min_close) if with_quality else np.zeros(0, np.int64)
-    if len(rows):
-        # The closest few contacts carry the potential quality; more only slow qhull down.
-        chosen = []
-        for b in rows:
-            idx = np.flatnonzero(close[b])
-            chosen.append(idx[np.argsort(d[b, idx])[: params.max_quality_contacts]])
-        counts = np.fromiter(map(len, chosen), np.int64, len(chosen))
-        bi, ci = np.repeat(rows, counts), np.concatenate(chosen)
-        # Every candidate's cone wrenches in one call (each contact's rows are its own), then each rated.
-        w = friction_cone_wrenches(q[bi, ci], n[bi, ci], field.center_mass, field.max_radius, params.mu,
-                                   n_edges=params.n_edges_search)
-        # The cheap closure tests batched over the candidates with as many contacts (most end
-        # there), the hulls one candidate at a time for the rest.
-        m = params.n_edges_search
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]) * m
-        for c in np.unique(counts):
-            group = np.flatnonzero(counts == c)
-            sets = w[starts[group, None] + np.arange(c * m)]  # (G, c*m, 6)
-            for g in group[~certainly_open(sets)]:
-                eps, _ = wrench_space_quality(w[starts[g]:starts[g] + counts[g] * m])
-                if eps > 0:
-                    e[rows[g]] -= params.w_quality * eps
+    m = params.n_edges_search
+    rows = np.flatnonzero(n_close >= params.min_close)
+    if not len(rows):
+        return e, n_close, QualityTerm(rows, np.zeros((0, 6)), rows, rows, m, params.w_quality)
+    # The closest few contacts carry the potential quality; more only slow qhull down.
+    chosen = []
+    for b in rows:
+        idx = np.flatnonzero(close[b])
+        chosen.append(idx[np.argsort(d[b, idx])[: params.max_quality_contacts]])
+    counts = np.fromiter(map(len, chosen), np.int64, len(chosen))
+    bi, ci = np.repeat(rows, counts), np.concatenate(chosen)
+    # Every candidate's cone wrenches in one call (each contact's rows are its own).
+    w = friction_cone_wrenches(q[bi, ci], n[bi, ci], field.center_mass, field.max_radius, params.mu, n_edges=m)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]) * m
+    # The cheap closure tests batched over the candidates with as many contacts (most end there).
+    open_ = np.zeros(len(rows), bool)
+    for c in np.unique(counts):
+        group = np.flatnonzero(counts == c)
+        open_[group] = certainly_open(w[starts[group, None] + np.arange(c * m)])  # (G, c*m, 6) sets
+    keep = ~open_
+    return e, n_close, QualityTerm(rows[keep], w, starts[keep], counts[keep], m, params.w_quality)
+
+
+def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
+                   params: EnergyParams, with_quality: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """(B,) energies and (B,) number of close virtual contacts for posed hands (R,P)."""
+    e, n_close, term = contact_energy_terms(hand, field, R, P, params)
+    if with_quality and len(term.rows):
+        e[term.rows] -= term.bonus(term.rows)
     return e, n_close
 
 

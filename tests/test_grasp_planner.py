@@ -202,3 +202,71 @@ def test_rebuilt_hand_with_rounding_noise_is_accepted_but_another_geometry_is_no
     legacy = {**doc, "hand": {k: v for k, v in doc["hand"].items() if k != "signature"}}
     with pytest.raises(GraspFileError, match="re-plan"):  # no signature: bytes must match
         check_compatible(legacy, noisy, "abc")
+
+
+@pytest.mark.slow  # two default searches
+def test_search_rates_potential_quality_lazily_without_changing_what_it_finds(hand_model, monkeypatch):
+    """The search rates a proposal's potential quality only when its energy is used; a search
+    that rates every proposal first (quality folded into the energy) ends in the same best list,
+    and the quality term's rows carry every hand with a positive epsilon."""
+    import grasp_planner.annealing as annealing
+    from grasp_planner.annealing import anneal, pose_hand
+    from grasp_planner.energy import EnergyParams, QualityTerm, contact_energy, contact_energy_terms
+    from grasp_planner.quality import friction_cone_wrenches, wrench_space_quality
+
+    mesh = generate("can", derive_rng(0, "objects", "test-can"))
+    hand, basis = RigidHand.from_model(hand_model), EigengraspBasis.from_model(hand_model)
+    fld = ObjectField.build(mesh)
+    p = PlannerParams().anneal  # the default search: a short one rates few proposals late
+    counts = {"rows": 0, "rated": 0}
+
+    def counted(hand, field, R, P, params):
+        e, n_close, term = contact_energy_terms(hand, field, R, P, params)
+        counts["rows"] += len(term.rows)
+        return e, n_close, term
+
+    rate = QualityTerm.bonus
+
+    def bonus(self, which):
+        counts["rated"] += len(which)
+        return rate(self, which)
+
+    with monkeypatch.context() as m:
+        m.setattr(annealing, "contact_energy_terms", counted)
+        m.setattr(QualityTerm, "bonus", bonus)
+        lazy, e_lazy = anneal(hand, fld, basis, derive_rng(3, "search"), p)
+    assert 0 < counts["rated"] < counts["rows"], counts  # some proposals' quality was never needed
+
+    def eager(hand, field, R, P, params):
+        e, n_close, term = contact_energy_terms(hand, field, R, P, params)
+        e[term.rows] -= term.bonus(term.rows)
+        none = np.zeros(0, np.int64)
+        return e, n_close, QualityTerm(none, term.wrenches, none, none, term.m, term.w_quality)
+
+    with monkeypatch.context() as m:
+        m.setattr(annealing, "contact_energy_terms", eager)
+        ref, e_ref = anneal(hand, fld, basis, derive_rng(3, "search"), p)
+    np.testing.assert_array_equal(e_lazy, e_ref)
+    np.testing.assert_array_equal(lazy.rotvec, ref.rotvec)
+    np.testing.assert_array_equal(lazy.amp, ref.amp)
+
+    # The energy by its definition (every hand with min_close close contacts rated) on the best list.
+    ep = EnergyParams()
+    R, P = pose_hand(hand, basis, lazy)
+    e, n_close = contact_energy(hand, fld, R, P, ep)
+    pts = hand.pose_vertices(R, P, hand.virtual_contacts)
+    pads = np.einsum("bcij,cj->bci", R[:, hand.vc_part], hand.pad_dirs[hand.vc_part])
+    sd, q, n = fld.query(pts)
+    align = 1.0 + np.einsum("bci,bci->bc", pads, n)
+    ref_e = (np.abs(sd) / ep.d0 + ep.w_align * align).mean(axis=1)
+    rated = 0
+    for b in np.flatnonzero(n_close >= ep.min_close):
+        idx = np.flatnonzero((np.abs(sd[b]) < ep.close_dist) & (align[b] < 0.7))
+        idx = idx[np.argsort(np.abs(sd[b, idx]))[: ep.max_quality_contacts]]
+        w = friction_cone_wrenches(q[b, idx], n[b, idx], fld.center_mass, fld.max_radius, ep.mu, ep.n_edges_search)
+        eps, _ = wrench_space_quality(w)
+        if eps > 0:
+            ref_e[b] -= ep.w_quality * eps
+            rated += 1
+    assert rated > 0, "no hand of the best list had a positive potential quality: the test proves nothing"
+    np.testing.assert_allclose(e, ref_e, rtol=0, atol=1e-12)
