@@ -62,6 +62,64 @@ def part_distances(hand: RigidHand, fld: ObjectField, R: np.ndarray, P: np.ndarr
     return dmin, hand.points_inside_parts(R, P, fld.collision_points, margin=0.0005, tree=fld.collision_tree)
 
 
+class _PartMeasures:
+    """Each closing hand's part distances and inside counts (:func:`part_distances`) at the
+    flexion each part was last measured at.
+
+    Closing moves a few joints at a time and the wrist not at all: a part none of whose joints
+    (its own and the proximal ones) moved since it was measured stands where it stood, so only
+    the moved parts are measured again (the palm, about a third of the vertices, once).
+    """
+
+    def __init__(self, hand: RigidHand, fld: ObjectField, rotvec: np.ndarray, trans: np.ndarray, pose: np.ndarray):
+        self.hand, self.fld, self.rotvec, self.trans, self.pose = hand, fld, rotvec, trans, pose
+        B = len(rotvec)
+        self.flex = np.zeros((B, N_PARTS, 15))  # flexion at each part's last measure
+        self.measured = np.zeros((B, N_PARTS), bool)
+        self.counted = np.zeros((B, N_PARTS), bool)  # inside count measured at that flexion too
+        self.d = np.zeros((B, N_PARTS))
+        self.inside = np.zeros((B, N_PARTS), np.int64)
+        # deps[j, c]: part j moves with DOF column c (joint c + 1 on the path from j to the wrist).
+        self.deps = np.zeros((N_PARTS, 15), bool)
+        for j in range(1, N_PARTS):
+            k = j
+            while k != 0:
+                self.deps[j, k - 1] = True
+                k = hand.parents[k]
+        order, starts = hand.vertices_by_part
+        self.order, self.starts = order, starts
+        self.sizes = np.diff(np.append(starts, len(order)))
+
+    def __call__(self, f: np.ndarray, rows: np.ndarray, inside: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """(b,16) distances and (b,16) inside counts (None without ``inside``) of hands ``rows``
+        at flexion ``f`` (b,15), as :func:`part_distances` gives them."""
+        hand = self.hand
+        moved = ((f[:, None, :] != self.flex[rows]) & self.deps).any(axis=2) | ~self.measured[rows]
+        if inside:
+            moved |= ~self.counted[rows]
+        rb = np.flatnonzero(moved.any(axis=1))
+        if len(rb):
+            hands = rows[rb]
+            R, P = hand.forward_kinematics(self.rotvec[hands], self.trans[hands],
+                                           local_rotations(hand.model, self.pose[hands], f[rb]))
+            bi, ji = np.nonzero(moved[rb])  # (hand in rb, part) pairs to measure
+            n = self.sizes[ji]
+            seg = np.repeat(np.arange(len(ji)), n)
+            first = np.concatenate([[0], np.cumsum(n)[:-1]])
+            vid = self.order[self.starts[ji][seg] + np.arange(len(seg)) - first[seg]]
+            b, j = bi[seg], ji[seg]
+            v = np.einsum("nij,nj->ni", R[b, j], hand.rest_verts[vid] - hand.rest_joints[j]) + P[b, j]
+            at = (hands[bi], ji)
+            self.d[at] = np.minimum.reduceat(self.fld.signed_distance(v), first)
+            self.flex[at], self.measured[at] = f[rb][bi], True
+            if inside:
+                counts = hand.points_inside_parts(R, P, self.fld.collision_points, margin=0.0005,
+                                                  parts=np.unique(ji), tree=self.fld.collision_tree)
+                self.inside[at] = counts[bi, ji]
+            self.counted[at] = inside
+        return self.d[rows], (self.inside[rows] if inside else None)
+
+
 def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rotvec: np.ndarray, trans: np.ndarray,
                   amp: np.ndarray, params: CloseParams | None = None,
                   finger_pose: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -84,9 +142,7 @@ def close_fingers(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rot
     active = room > 1e-6
     chains = finger_chains(hand)
 
-    def evaluate(f, rows, inside=True):
-        R, P = hand.forward_kinematics(rotvec[rows], trans[rows], local_rotations(hand.model, pose[rows], f))
-        return part_distances(hand, fld, R, P, inside)
+    evaluate = _PartMeasures(hand, fld, rotvec, trans, pose)
 
     for _ in range(params.max_iters):
         # Only hands with a joint still closing are posed: late iterations move a few stragglers.

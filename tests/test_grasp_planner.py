@@ -270,3 +270,44 @@ def test_search_rates_potential_quality_lazily_without_changing_what_it_finds(ha
             rated += 1
     assert rated > 0, "no hand of the best list had a positive potential quality: the test proves nothing"
     np.testing.assert_allclose(e, ref_e, rtol=0, atol=1e-12)
+
+
+def test_closing_measures_only_moved_parts_with_the_same_result(hand_model, monkeypatch):
+    """Closing re-measures only the parts whose joints moved; measuring every part of every hand
+    at every step instead closes the same hands to the same flexion and distances."""
+    import grasp_planner.autograsp as autograsp
+    from grasp_planner.annealing import initial_states
+    from grasp_planner.autograsp import part_distances
+
+    mesh = generate("mug", derive_rng(0, "objects", "test-mug"))
+    hand, basis = RigidHand.from_model(hand_model), EigengraspBasis.from_model(hand_model)
+    fld = ObjectField.build(mesh)
+    s = initial_states(hand, fld, basis, derive_rng(2, "starts"), 12, PlannerParams().anneal)
+    points = []
+    measure = fld.signed_distance
+
+    def counted(v, below=None):
+        points.append(v.size // 3)
+        return measure(v, below)
+
+    monkeypatch.setattr(fld, "signed_distance", counted)
+
+    class EveryPart:
+        def __init__(self, hand, fld, rotvec, trans, pose):
+            self.args = hand, fld, rotvec, trans, pose
+
+        def __call__(self, f, rows, inside=True):
+            hand, fld, rotvec, trans, pose = self.args
+            R, P = hand.forward_kinematics(rotvec[rows], trans[rows],
+                                           autograsp.local_rotations(hand.model, pose[rows], f))
+            return part_distances(hand, fld, R, P, inside)
+
+    a = autograsp.close_fingers(hand, fld, basis, s.rotvec, s.trans, s.amp)
+    n_cached, points[:] = sum(points), []
+    with monkeypatch.context() as m:
+        m.setattr(autograsp, "_PartMeasures", EveryPart)
+        b = autograsp.close_fingers(hand, fld, basis, s.rotvec, s.trans, s.amp)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert (a[1] > 0).any(), "no finger closed: the test proves nothing"
+    assert n_cached < 0.7 * sum(points), (n_cached, sum(points))  # the unmoved parts were not measured again
