@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from grasp_planner.eigengrasp import EigengraspBasis
-from grasp_planner.energy import EnergyParams, collides, contact_energy, contact_energy_terms
+from grasp_planner.energy import COLLISION_TOL, EnergyParams, collides, contact_energy, contact_energy_terms
 from grasp_planner.object_field import ObjectField
 from grasp_planner.rigid_hand import RigidHand, local_rotations
 
@@ -125,7 +125,8 @@ def anneal(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.ra
         new_c = Rotation.from_rotvec(prop.rotvec).apply(centre - J0)
         prop.trans += old_c - new_c
         Rp, Pp = pose_hand(hand, basis, prop)
-        Ep, _, quality = contact_energy_terms(hand, fld, Rp, Pp, params.energy)
+        terms = contact_energy_terms(hand, fld, Rp, Pp, params.energy)
+        Ep, quality = terms.contact, terms.quality
         u = rng.random(n)
 
         def metropolis(energy: np.ndarray) -> np.ndarray:
@@ -137,9 +138,13 @@ def anneal(hand: RigidHand, fld: ObjectField, basis: EigengraspBasis, rng: np.ra
         later, now = quality.rows[sure], quality.rows[~sure]
         if len(now):
             Ep[now] -= quality.bonus(now)
-        # Metropolis first: only the proposals it would accept need the (dearer) collision test.
+        # Metropolis first: only the proposals it would accept need the (dearer) collision test,
+        # and not those with a virtual contact (a hand vertex) already deeper than the test allows.
         accept = metropolis(Ep)
         test = np.flatnonzero(accept)
+        deep = terms.deepest[test] < -COLLISION_TOL
+        accept[test[deep]] = False
+        test = test[~deep]
         if len(test):
             accept[test] = ~collides(hand, fld, Rp[test], Pp[test], vertex_ids=coll_ids)
         later = later[accept[later]]

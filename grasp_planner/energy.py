@@ -59,10 +59,19 @@ class QualityTerm:
         return out
 
 
+@dataclass
+class EnergyTerms:
+    """A batch's contact energy in parts: energy = ``contact`` less ``quality``'s bonus on its rows."""
+
+    contact: np.ndarray  # (B,) distance and alignment energy
+    n_close: np.ndarray  # (B,) close virtual contacts
+    deepest: np.ndarray  # (B,) m, least signed distance of a virtual contact (negative inside)
+    quality: QualityTerm
+
+
 def contact_energy_terms(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
-                         params: EnergyParams) -> tuple[np.ndarray, np.ndarray, QualityTerm]:
-    """(B,) contact energies without the quality term, (B,) number of close virtual contacts,
-    and the quality term (energy = first - term's bonus on its rows) for posed hands (R,P)."""
+                         params: EnergyParams) -> EnergyTerms:
+    """The contact energy of posed hands (R,P) with its quality term left unrated."""
     pts = hand.pose_vertices(R, P, hand.virtual_contacts)  # (B,C,3)
     pads = np.einsum("bcij,cj->bci", R[:, hand.vc_part], hand.pad_dirs[hand.vc_part])
     sd, q, n = field.query(pts)
@@ -74,7 +83,8 @@ def contact_energy_terms(hand: RigidHand, field: ObjectField, R: np.ndarray, P: 
     m = params.n_edges_search
     rows = np.flatnonzero(n_close >= params.min_close)
     if not len(rows):
-        return e, n_close, QualityTerm(rows, np.zeros((0, 6)), rows, rows, m, params.w_quality)
+        return EnergyTerms(e, n_close, sd.min(axis=1), QualityTerm(rows, np.zeros((0, 6)), rows, rows, m,
+                                                                    params.w_quality))
     # The closest few contacts carry the potential quality; more only slow qhull down.
     chosen = []
     for b in rows:
@@ -91,19 +101,24 @@ def contact_energy_terms(hand: RigidHand, field: ObjectField, R: np.ndarray, P: 
         group = np.flatnonzero(counts == c)
         open_[group] = certainly_open(w[starts[group, None] + np.arange(c * m)])  # (G, c*m, 6) sets
     keep = ~open_
-    return e, n_close, QualityTerm(rows[keep], w, starts[keep], counts[keep], m, params.w_quality)
+    return EnergyTerms(e, n_close, sd.min(axis=1),
+                       QualityTerm(rows[keep], w, starts[keep], counts[keep], m, params.w_quality))
 
 
 def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
                    params: EnergyParams, with_quality: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(B,) energies and (B,) number of close virtual contacts for posed hands (R,P)."""
-    e, n_close, term = contact_energy_terms(hand, field, R, P, params)
-    if with_quality and len(term.rows):
-        e[term.rows] -= term.bonus(term.rows)
-    return e, n_close
+    t = contact_energy_terms(hand, field, R, P, params)
+    if with_quality and len(t.quality.rows):
+        t.contact[t.quality.rows] -= t.quality.bonus(t.quality.rows)
+    return t.contact, t.n_close
 
 
-def collides(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray, tol: float = 0.001,
+#: metres a hand vertex may be inside the object (or an object point inside a part) before a pose collides
+COLLISION_TOL = 0.001
+
+
+def collides(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray, tol: float = COLLISION_TOL,
              vertex_ids: np.ndarray | None = None) -> np.ndarray:
     """(B,) True where a hand vertex is deeper than ``tol`` inside the object or an object
     surface point lies inside a part's hull (deeper than ``tol``)."""

@@ -211,7 +211,7 @@ def test_search_rates_potential_quality_lazily_without_changing_what_it_finds(ha
     and the quality term's rows carry every hand with a positive epsilon."""
     import grasp_planner.annealing as annealing
     from grasp_planner.annealing import anneal, pose_hand
-    from grasp_planner.energy import EnergyParams, QualityTerm, contact_energy, contact_energy_terms
+    from grasp_planner.energy import EnergyParams, EnergyTerms, QualityTerm, contact_energy, contact_energy_terms
     from grasp_planner.quality import friction_cone_wrenches, wrench_space_quality
 
     mesh = generate("can", derive_rng(0, "objects", "test-can"))
@@ -221,9 +221,9 @@ def test_search_rates_potential_quality_lazily_without_changing_what_it_finds(ha
     counts = {"rows": 0, "rated": 0}
 
     def counted(hand, field, R, P, params):
-        e, n_close, term = contact_energy_terms(hand, field, R, P, params)
-        counts["rows"] += len(term.rows)
-        return e, n_close, term
+        terms = contact_energy_terms(hand, field, R, P, params)
+        counts["rows"] += len(terms.quality.rows)
+        return terms
 
     rate = QualityTerm.bonus
 
@@ -238,10 +238,11 @@ def test_search_rates_potential_quality_lazily_without_changing_what_it_finds(ha
     assert 0 < counts["rated"] < counts["rows"], counts  # some proposals' quality was never needed
 
     def eager(hand, field, R, P, params):
-        e, n_close, term = contact_energy_terms(hand, field, R, P, params)
-        e[term.rows] -= term.bonus(term.rows)
+        t = contact_energy_terms(hand, field, R, P, params)
+        t.contact[t.quality.rows] -= t.quality.bonus(t.quality.rows)
         none = np.zeros(0, np.int64)
-        return e, n_close, QualityTerm(none, term.wrenches, none, none, term.m, term.w_quality)
+        q = t.quality
+        return EnergyTerms(t.contact, t.n_close, t.deepest, QualityTerm(none, q.wrenches, none, none, q.m, q.w_quality))
 
     with monkeypatch.context() as m:
         m.setattr(annealing, "contact_energy_terms", eager)
@@ -311,3 +312,24 @@ def test_closing_measures_only_moved_parts_with_the_same_result(hand_model, monk
         np.testing.assert_array_equal(x, y)
     assert (a[1] > 0).any(), "no finger closed: the test proves nothing"
     assert n_cached < 0.7 * sum(points), (n_cached, sum(points))  # the unmoved parts were not measured again
+
+
+def test_a_hand_whose_virtual_contact_is_deep_collides(hand_model):
+    """The search rejects a proposal whose virtual contact is deeper than the collision tolerance
+    without the collision test: every such hand is one the test calls colliding."""
+    from grasp_planner.annealing import initial_states, pose_hand
+    from grasp_planner.energy import COLLISION_TOL, EnergyParams, collides, contact_energy_terms
+
+    mesh = generate("bottle", derive_rng(0, "objects", "test-bottle"))
+    hand, basis = RigidHand.from_model(hand_model), EigengraspBasis.from_model(hand_model)
+    fld = ObjectField.build(mesh)
+    s = initial_states(hand, fld, basis, derive_rng(4, "starts"), 40, PlannerParams().anneal)
+    # Push the hands toward the object's centre by 0-4 cm: from hovering to well inside.
+    toward = fld.center_mass - (s.trans + hand.rest_joints[0])
+    toward /= np.linalg.norm(toward, axis=1, keepdims=True)
+    s.trans += toward * np.linspace(0.0, 0.04, len(s))[:, None]
+    R, P = pose_hand(hand, basis, s)
+    deep = contact_energy_terms(hand, fld, R, P, EnergyParams()).deepest < -COLLISION_TOL
+    hit = collides(hand, fld, R, P)
+    assert deep.any() and (~deep).any() and (hit & ~deep).any(), (deep.sum(), hit.sum())
+    assert hit[deep].all()
