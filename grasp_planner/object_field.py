@@ -17,6 +17,7 @@ a unit vector.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -33,7 +34,7 @@ class ObjectField:
     mesh: trimesh.Trimesh
     samples: np.ndarray  # (S,3) surface points
     normals: np.ndarray  # (S,3) outward unit normals
-    tree: cKDTree
+    tree: Any  # pykdtree KDTree of ``samples`` (nearest-sample queries: see :meth:`nearest`)
     spacing: float  # mean sample spacing (m)
     center_mass: np.ndarray  # (3,)
     max_radius: float  # max distance from the centre of mass to a vertex (GraspIt's torque scale)
@@ -62,7 +63,7 @@ class ObjectField:
         cm = np.asarray(mesh.center_mass if mesh.is_volume else mesh.centroid, dtype=np.float64)
         sel = rng.choice(len(pts), size=min(n_collision, len(pts)), replace=False)
         fld = cls(
-            mesh=mesh, samples=pts, normals=normals, tree=cKDTree(pts, leafsize=32),  # bigger leaves: far queries ~15% faster
+            mesh=mesh, samples=pts, normals=normals, tree=_nearest_tree(pts),
             spacing=float(np.sqrt(mesh.area / len(pts))), center_mass=cm,
             max_radius=float(np.linalg.norm(mesh.vertices - cm, axis=1).max()),
             collision_points=pts[sel], grid=np.zeros((1, 1, 1)), grid_origin=np.zeros(3), grid_step=grid_step,
@@ -87,7 +88,7 @@ class ObjectField:
         makes the grid ~5x cheaper. Far values are only ever read as "far" (the near test and
         every contact/collision threshold sit well inside ``band``) and for their sign.
         """
-        dist, idx = self.tree.query(nodes, workers=1, distance_upper_bound=band)
+        dist, idx = self.nearest(nodes, upper_bound=band)
         near = np.isfinite(dist)
         out = np.empty(len(nodes))
         p = nodes[near]
@@ -96,7 +97,7 @@ class ObjectField:
         far = ~near
         if far.any():
             sub = self.samples[rng.choice(len(self.samples), size=min(n_coarse, len(self.samples)), replace=False)]
-            d_far, _ = cKDTree(sub).query(nodes[far], workers=1)
+            d_far, _ = _nearest_tree(sub).query(nodes[far], k=1)
             d_far = np.maximum(d_far, band)
             out[far] = np.where(self.contains(nodes[far]), -d_far, d_far)
         return out
@@ -120,6 +121,11 @@ class ObjectField:
             sd[far] = np.where(inside, -dist[far], dist[far])
         return sd
 
+    def nearest(self, points: np.ndarray, upper_bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Distance (N,) to the nearest surface sample (m) and its index (N,) for points (N,3);
+        with ``upper_bound`` (m), inf and an index past the end where none is that close."""
+        return self.tree.query(np.asarray(points, dtype=np.float64), k=1, distance_upper_bound=upper_bound)
+
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: points (N,3) inside the closed mesh (deterministic 3-ray parity vote)."""
         from grasp_planner.penetration import _mesh_contains_trimesh
@@ -127,7 +133,7 @@ class ObjectField:
         return _mesh_contains_trimesh(self.mesh, np.asarray(points, dtype=np.float64).reshape(-1, 3))
 
     def _exact(self, p: np.ndarray) -> np.ndarray:
-        dist, idx = self.tree.query(p, workers=1)
+        dist, idx = self.nearest(p)
         offset = np.einsum("ij,ij->i", p - self.samples[idx], self.normals[idx])
         return self._signed(p, dist, offset)
 
@@ -167,11 +173,21 @@ class ObjectField:
         """
         shape = points.shape[:-1]
         p = points.reshape(-1, 3)
-        dist, idx = self.tree.query(p, workers=1)
+        dist, idx = self.nearest(p)
         q, n = self.samples[idx], self.normals[idx]
         offset = np.einsum("ij,ij->i", p - q, n)
         sd = self._signed(p, dist, offset)
         return sd.reshape(shape), q.reshape(shape + (3,)), n.reshape(shape + (3,))
+
+
+def _nearest_tree(points: np.ndarray):
+    """A KD-tree for nearest-sample queries: pykdtree's, the same neighbours and distances as
+    scipy's cKDTree (measured: every index and distance equal) in two thirds of the time on
+    the planner's far points. Its OpenMP threads follow ``threadpoolctl`` limits (the planner
+    holds them to one)."""
+    from pykdtree.kdtree import KDTree
+
+    return KDTree(np.ascontiguousarray(points, dtype=np.float64), leafsize=32)  # bigger leaves: far queries faster
 
 
 def _vertex_normals(mesh: trimesh.Trimesh, min_agreement: float = 0.1) -> tuple[np.ndarray, np.ndarray]:

@@ -160,7 +160,7 @@ def _skinned_contact_inputs(verts: np.ndarray, fld: ObjectField, mesh: trimesh.T
     q, n = np.zeros(verts.shape), np.zeros(verts.shape)
     touching = exact < tol
     if touching.any():
-        _, idx = fld.tree.query(verts[touching], workers=1)
+        _, idx = fld.nearest(verts[touching])
         q[touching], n[touching] = fld.samples[idx], fld.normals[idx]
     return sd, q, n, exact
 

@@ -13,7 +13,7 @@ from obman_gen.errors import UserError
 #: extra -> the import names it provides (checked, not imported: checking is fast).
 EXTRAS: dict[str, tuple[str, ...]] = {
     "grasps": ("trimesh", "pybullet", "manifold3d", "skimage", "fast_simplification", "rtree", "networkx",
-               "matplotlib", "threadpoolctl"),
+               "matplotlib", "threadpoolctl", "pykdtree"),
     "render": ("bpy", "trimesh", "lmdb"),
     "train": ("trimesh", "matplotlib"),
     "ray": ("ray",),

@@ -333,3 +333,23 @@ def test_a_hand_whose_virtual_contact_is_deep_collides(hand_model):
     hit = collides(hand, fld, R, P)
     assert deep.any() and (~deep).any() and (hit & ~deep).any(), (deep.sum(), hit.sum())
     assert hit[deep].all()
+
+
+def test_nearest_sample_queries_match_scipy(hand_model):
+    """The field's nearest-sample queries (pykdtree) find the neighbours and distances scipy's
+    cKDTree finds, near the surface and far from it, with and without an upper bound."""
+    from scipy.spatial import cKDTree
+
+    fld = ObjectField.build(generate("mug", derive_rng(0, "objects", "test-mug")))
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(fld.samples), 3000)
+    pts = fld.samples[pick] + fld.normals[pick] * rng.uniform(-0.01, 0.08, (3000, 1)) + rng.normal(0, 1e-3, (3000, 3))
+    ref = cKDTree(fld.samples)
+    for bound in (None, 0.012):
+        d, i = fld.nearest(pts, upper_bound=bound)
+        rd, ri = ref.query(pts, distance_upper_bound=np.inf if bound is None else bound)
+        found = np.isfinite(rd)
+        assert found.any() and (bound is None or (~found).any())
+        np.testing.assert_array_equal(np.isfinite(d), found)
+        np.testing.assert_array_equal(np.asarray(i)[found], ri[found])
+        np.testing.assert_allclose(d[found], rd[found], rtol=0, atol=1e-15)
