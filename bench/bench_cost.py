@@ -143,7 +143,7 @@ def describe(g: dict, render: dict[int, dict], est: Estimate, cores: int) -> lis
         "threads, 2 x its wall time, whichever is cheaper per sample), no idle cores except planning's last "
         f"round (ceil({OBMAN_OBJECTS}/{cores}) rounds of the mean object), no I/O, queueing or node start cost, "
         "worker starts and first samples amortised over render.recycle_every samples; procedural objects stand for ShapeNet's "
-        "(scanned meshes planned 1.5-1.8x slower in issue 15's figures), rejection rates as measured on these "
+        "(bench_real_meshes' 11 real meshes plan in about the same time), rejection rates as measured on these "
         "few samples; CPU only (no GPU was measured: bench/gpu_cycles.py is written, not run)",
     ]
     return lines

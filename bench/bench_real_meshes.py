@@ -179,7 +179,7 @@ def report(r: dict) -> None:
               f"[target <= 10 / 30 mm]")
     if times:
         print(f"planning s/object (one core): median {np.median(times):.1f}, max {max(times):.1f}  "
-              f"[today ~20 s on procedural objects]")
+              f"[procedural objects: make bench's grasp planning row, 4.8 s measured]")
     print(f"contact sheet: {r['sheet']}")
 
 
