@@ -46,7 +46,8 @@ docs = [d for d in docs if "grasps" in d]
 g = [x for d in docs for x in d["grasps"]]
 print("AB_RESULT " + json.dumps({
     "objects": len(docs), "cpu": r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime, "wall": wall,
-    "grasps": [{k: x.get(k) for k in ("epsilon", "volume", "quality", "penetration_mm", "sim_displacement_mm")}
+    "grasps": [{k: x.get(k) for k in ("epsilon", "volume", "quality", "penetration_mm", "sim_displacement_mm",
+                                      "mano_pose", "mano_trans", "links_in_contact", "contact_distances_mm")}
                for x in g]}))
 """
 
@@ -100,19 +101,27 @@ def main() -> None:
 
 
 def _compare(a: dict, b: dict) -> str:
-    """'identical', 'the same within R' (largest relative difference of any figure: the joggled
-    ranking hull rounds differently from one revision to another), or 'different'."""
+    """'identical', 'the same within R' (largest relative difference of any figure, pose and
+    translation included: the joggled ranking hull rounds differently from one revision to
+    another), or 'different'."""
     if a["grasps"] == b["grasps"]:
         return "identical"
     if len(a["grasps"]) != len(b["grasps"]):
         return "different"
     worst = 0.0
     for x, y in zip(a["grasps"], b["grasps"]):
+        if x.get("links_in_contact") != y.get("links_in_contact"):
+            return "different (parts in contact)"
         for k in x:
-            if (x[k] is None) != (y[k] is None):
+            if k == "links_in_contact" or x[k] is None or y[k] is None:
+                if (x[k] is None) != (y[k] is None):
+                    return "different"
+                continue
+            u, v = np.asarray(x[k], dtype=float), np.asarray(y[k], dtype=float)
+            if u.shape != v.shape:
                 return "different"
-            if x[k] is not None:
-                worst = max(worst, abs(x[k] - y[k]) / max(abs(x[k]), abs(y[k]), 1e-12))
+            worst = max(worst, float(np.max(np.abs(u - v) / np.maximum(np.maximum(np.abs(u), np.abs(v)), 1e-12),
+                                            initial=0.0)))
     return f"the same within {worst:.1e} relative" if worst < 1e-6 else f"different (up to {worst:.1e} relative)"
 
 

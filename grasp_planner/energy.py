@@ -19,6 +19,10 @@ from grasp_planner.quality import certainly_open, friction_cone_wrenches, wrench
 from grasp_planner.rigid_hand import RigidHand
 
 
+#: metres a hand vertex may be inside the object (or an object point inside a part) before a pose collides
+COLLISION_TOL = 0.001
+
+
 @dataclass
 class EnergyParams:
     d0: float = 0.01  # metres per unit of distance energy
@@ -71,7 +75,10 @@ class EnergyTerms:
 
 def contact_energy_terms(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
                          params: EnergyParams) -> EnergyTerms:
-    """The contact energy of posed hands (R,P) with its quality term left unrated."""
+    """The contact energy of posed hands with its quality term left unrated.
+
+    R (B,16,3,3), P (B,16,3): part rotations and joint positions (object frame, metres) from
+    :meth:`RigidHand.forward_kinematics`."""
     pts = hand.pose_vertices(R, P, hand.virtual_contacts)  # (B,C,3)
     pads = np.einsum("bcij,cj->bci", R[:, hand.vc_part], hand.pad_dirs[hand.vc_part])
     sd, q, n = field.query(pts)
@@ -112,10 +119,6 @@ def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.nda
     if with_quality and len(t.quality.rows):
         t.contact[t.quality.rows] -= t.quality.bonus(t.quality.rows)
     return t.contact, t.n_close
-
-
-#: metres a hand vertex may be inside the object (or an object point inside a part) before a pose collides
-COLLISION_TOL = 0.001
 
 
 def collides(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray, tol: float = COLLISION_TOL,

@@ -17,7 +17,6 @@ a unit vector.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import trimesh
@@ -25,6 +24,11 @@ from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
 from obman_gen.seeding import derive_rng
+
+try:  # with the module, not at first use: threadpoolctl limits only the OpenMP runtimes already loaded
+    from pykdtree.kdtree import KDTree
+except ImportError:  # reading contact zones (the train extra) needs no field
+    KDTree = None
 
 
 @dataclass
@@ -34,7 +38,7 @@ class ObjectField:
     mesh: trimesh.Trimesh
     samples: np.ndarray  # (S,3) surface points
     normals: np.ndarray  # (S,3) outward unit normals
-    tree: Any  # pykdtree KDTree of ``samples`` (nearest-sample queries: see :meth:`nearest`)
+    tree: "KDTree"  # pykdtree's, of ``samples`` (nearest-sample queries: see :meth:`nearest`)
     spacing: float  # mean sample spacing (m)
     center_mass: np.ndarray  # (3,)
     max_radius: float  # max distance from the centre of mass to a vertex (GraspIt's torque scale)
@@ -153,8 +157,8 @@ class ObjectField:
         Within three grid steps of the surface the value is the exact (sample) one, elsewhere
         the grid's. ``below``: the caller only compares the result with this threshold (m), so
         points whose grid value is two grid steps above it keep that value: the grid is within
-        ~3.4 mm (measured) of the exact value, so the comparison comes out the same, and a
-        collision test refines about half as many points.
+        ~4.3 mm (the worst measured over 16 procedural objects) of the exact value, so the
+        comparison comes out the same, and a collision test refines about half as many points.
         """
         shape = points.shape[:-1]
         p = points.reshape(-1, 3)
@@ -180,13 +184,15 @@ class ObjectField:
         return sd.reshape(shape), q.reshape(shape + (3,)), n.reshape(shape + (3,))
 
 
-def _nearest_tree(points: np.ndarray):
+def _nearest_tree(points: np.ndarray) -> "KDTree":
     """A KD-tree for nearest-sample queries: pykdtree's, the same neighbours and distances as
     scipy's cKDTree (measured: every index and distance equal) in two thirds of the time on
     the planner's far points. Its OpenMP threads follow ``threadpoolctl`` limits (the planner
-    holds them to one)."""
-    from pykdtree.kdtree import KDTree
+    holds them to one: grasp_planner.run)."""
+    if KDTree is None:
+        from obman_gen.extras import require
 
+        require("grasps")  # names the pip install to run
     return KDTree(np.ascontiguousarray(points, dtype=np.float64), leafsize=32)  # bigger leaves: far queries faster
 
 

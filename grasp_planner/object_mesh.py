@@ -82,6 +82,7 @@ def no_grasp_reason(mesh: trimesh.Trimesh, span: float, stats: dict) -> str:
     """Why planning kept no grasp, for the grasp file and the run's log (``stats``: the planner's)."""
     width = narrowest_width(mesh)
     counts = (f"{stats.get('n_force_closure', 0)} of {stats.get('n_executions', 0)} executions force-closure, "
+              f"{stats.get('n_squeezed', 0)} squeezed (a finger through the hand, not rated), "
               f"{stats.get('n_penetration_rejected', 0)} rejected for penetration, "
               f"{stats.get('n_simulation_rejected', 0)} for dropping the object")
     if width > ENCLOSE_FRACTION * span:

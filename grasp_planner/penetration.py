@@ -148,8 +148,8 @@ def surface_distance(verts, faces, points) -> np.ndarray:
 
     The nearest vertex or centroid gives an upper bound ``u`` per point; only triangles whose
     bounding sphere (centroid, max corner distance) comes within ``u`` are
-    evaluated exactly. Triangles much larger than the typical one are always
-    evaluated, so a mesh with a few huge faces does not widen every query.
+    evaluated exactly. Triangles much larger than the typical one stay out of the ball
+    query (they would widen every query's radius) and are pruned by their spheres directly.
     """
     v, f = as_mesh_arrays(verts, faces)
     q = _as_points(points)

@@ -108,8 +108,9 @@ def _contacts(sd: np.ndarray, q: np.ndarray, n: np.ndarray, exact: np.ndarray, p
     """Parts in contact and their contact points/normals on the object (one posed hand).
 
     Args:
-        sd, q, n: (V,), (V,3), (V,3) the field's signed distance (m), closest surface sample
-            and its outward normal for each posed hand vertex.
+        sd, q, n: (V,), (V,3), (V,3) the field's signed distance (m) of each posed hand
+            vertex, and its closest surface sample and outward normal where ``exact < tol``
+            (zeros elsewhere: :func:`_skinned_contact_inputs`).
         exact: (V,) exact unsigned distance (m) of each vertex to the object's triangles
             (inf where not computed: vertices far from the surface).
         part_of_vertex: (V,) part ids; tol: metres, a part is in contact when one of its

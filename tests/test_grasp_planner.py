@@ -353,3 +353,27 @@ def test_nearest_sample_queries_match_scipy(hand_model):
         np.testing.assert_array_equal(np.isfinite(d), found)
         np.testing.assert_array_equal(np.asarray(i)[found], ri[found])
         np.testing.assert_allclose(d[found], rd[found], rtol=0, atol=1e-15)
+        assert (np.asarray(i)[~found] == len(fld.samples)).all()  # a miss: an index past the end
+
+
+def test_nearest_sample_tree_is_loaded_before_the_planner_limits_threads():
+    """pykdtree's OpenMP runtime is loaded when the planner is imported, so the one-thread limit a
+    planner worker sets (threadpoolctl, which limits only loaded runtimes) holds for its first object."""
+    import subprocess
+    import sys
+
+    code = ("import grasp_planner.run; from threadpoolctl import threadpool_info; "
+            "print(any(p['internal_api'] == 'openmp' and 'pykdtree' in p['filepath'] for p in threadpool_info()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "True", out.stdout + out.stderr
+
+
+def test_no_grasp_reason_counts_what_rejected_the_candidates(hand_model):
+    from grasp_planner.object_mesh import no_grasp_reason
+
+    mesh = generate("can", derive_rng(0, "objects", "test-can"))
+    _, stats = plan_object(hand_model, mesh, derive_rng(5, "grasps", "can"), small_params())
+    # Squeezed hands are not rated: force closure is counted among the others.
+    assert stats["n_force_closure"] + stats["n_squeezed"] <= stats["n_executions"]
+    reason = no_grasp_reason(mesh, 0.142, {"n_executions": 32, "n_force_closure": 0, "n_squeezed": 30})
+    assert "0 of 32 executions force-closure, 30 squeezed" in reason and "try more search" in reason

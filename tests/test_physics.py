@@ -102,6 +102,24 @@ def test_surface_distance_matches_brute_force_on_curved_mesh():
     np.testing.assert_allclose(surface_distance(m.vertices, m.faces, q), ref, atol=1e-12)
 
 
+def test_surface_distance_matches_brute_force_with_a_few_huge_faces():
+    # A fine sphere beside a coarse slab: the slab's faces are far above the typical triangle's
+    # size, so they take the big-triangle path (pruned by bounding sphere, not the ball query).
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    slab = trimesh.creation.box(extents=[0.4, 0.01, 0.4])
+    slab.apply_translation([0.0, -0.05, 0.0])
+    m = trimesh.util.concatenate([ball, slab])
+    rad = np.linalg.norm(m.triangles - m.triangles.mean(axis=1, keepdims=True), axis=2).max(axis=1)
+    assert (rad > 4.0 * np.median(rad)).sum() == len(slab.faces)
+    q = np.random.default_rng(3).uniform(-0.12, 0.12, size=(150, 3))
+    tris = m.triangles
+    ref = np.empty(len(q))
+    for i, x in enumerate(q):
+        cp = trimesh.triangles.closest_point(tris, np.repeat(x[None], len(tris), axis=0))
+        ref[i] = np.linalg.norm(cp - x, axis=1).min()
+    np.testing.assert_allclose(surface_distance(m.vertices, m.faces, q), ref, atol=1e-12)
+
+
 def test_close_holes_caps_an_open_cylinder():
     cyl = trimesh.creation.cylinder(radius=0.02, height=0.1, sections=32)
     open_faces = cyl.faces[cyl.face_normals[:, 2] < 0.9]  # drop the top cap: a "wrist" opening
