@@ -34,6 +34,11 @@ class EnergyParams:
     n_edges_search: int = 4  # coarser cones during search; full 8 for the final quality
     max_quality_contacts: int = 4
 
+    def __post_init__(self) -> None:
+        # The search rates the quality term lazily because it can only lower the energy.
+        if self.w_quality < 0:
+            raise ValueError(f"EnergyParams.w_quality must be >= 0 (got {self.w_quality})")
+
 
 @dataclass
 class QualityTerm:
