@@ -89,17 +89,21 @@ def test_signed_distance_box_matches_analytic():
     assert (sd[np.all(np.abs(q) < half, axis=1)] > 0).all()
 
 
-def test_surface_distance_matches_brute_force_on_curved_mesh():
-    # reference: trimesh's point-triangle closest point against every triangle (no pruning;
-    # trimesh.proximity.closest_point itself occasionally picks a non-nearest face)
-    m = trimesh.creation.torus(0.05, 0.02, major_sections=40, minor_sections=20)
-    q = np.random.default_rng(2).uniform(-0.09, 0.09, size=(150, 3))
+def _brute_surface_distance(m: trimesh.Trimesh, q: np.ndarray) -> np.ndarray:
+    """Reference: trimesh's point-triangle closest point against every triangle (no pruning;
+    trimesh.proximity.closest_point itself occasionally picks a non-nearest face)."""
     tris = m.triangles
     ref = np.empty(len(q))
     for i, x in enumerate(q):
         cp = trimesh.triangles.closest_point(tris, np.repeat(x[None], len(tris), axis=0))
         ref[i] = np.linalg.norm(cp - x, axis=1).min()
-    np.testing.assert_allclose(surface_distance(m.vertices, m.faces, q), ref, atol=1e-12)
+    return ref
+
+
+def test_surface_distance_matches_brute_force_on_curved_mesh():
+    m = trimesh.creation.torus(0.05, 0.02, major_sections=40, minor_sections=20)
+    q = np.random.default_rng(2).uniform(-0.09, 0.09, size=(150, 3))
+    np.testing.assert_allclose(surface_distance(m.vertices, m.faces, q), _brute_surface_distance(m, q), atol=1e-12)
 
 
 def test_surface_distance_matches_brute_force_with_a_few_huge_faces():
@@ -112,12 +116,7 @@ def test_surface_distance_matches_brute_force_with_a_few_huge_faces():
     rad = np.linalg.norm(m.triangles - m.triangles.mean(axis=1, keepdims=True), axis=2).max(axis=1)
     assert (rad > 4.0 * np.median(rad)).sum() == len(slab.faces)
     q = np.random.default_rng(3).uniform(-0.12, 0.12, size=(150, 3))
-    tris = m.triangles
-    ref = np.empty(len(q))
-    for i, x in enumerate(q):
-        cp = trimesh.triangles.closest_point(tris, np.repeat(x[None], len(tris), axis=0))
-        ref[i] = np.linalg.norm(cp - x, axis=1).min()
-    np.testing.assert_allclose(surface_distance(m.vertices, m.faces, q), ref, atol=1e-12)
+    np.testing.assert_allclose(surface_distance(m.vertices, m.faces, q), _brute_surface_distance(m, q), atol=1e-12)
 
 
 def test_close_holes_caps_an_open_cylinder():
