@@ -6,6 +6,7 @@ import functools
 import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -171,9 +172,10 @@ def test_object_points_land_where_affine_puts_them(dataset_root, k):
     v, f = box_mesh()
     assert np.allclose(s["obj_verts"].numpy(), v @ A[:3, :3].T + A[:3, 3], atol=1e-5)
     assert torch.equal(s["obj_faces"], torch.from_numpy(f))
-    # The camera-frame points project with K onto the object's pixels of the truth's O view.
+    # The camera-frame points project with K onto the object's pixels of the truth's O view (or, along
+    # the silhouette, onto a pixel next to one whose centre the box covers).
     uv = np.floor(_project(s["K"], s["obj_points_cv"]).numpy()).astype(int)
-    o_mask = truth[s["index"]]["views"]["O"].labels == 100
+    o_mask = cv2.dilate((truth[s["index"]]["views"]["O"].labels == 100).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     inside = (uv >= 0).all(1) & (uv[:, 0] < o_mask.shape[1]) & (uv[:, 1] < o_mask.shape[0])
     assert inside.mean() > 0.9 and o_mask[uv[inside, 1], uv[inside, 0]].mean() > 0.99
     # Deterministic per (seed, epoch, sample); another epoch or seed draws other points.

@@ -20,7 +20,8 @@ from test_render_pipeline import _cfg, _render, planned  # noqa: E402,F401  (pla
 
 from obman_gen.dataset.card import sha256_file  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
-from obman_gen.dataset.verify import depth_segm_tolerance, verify_dataset  # noqa: E402
+from obman_gen.dataset.verify import (DEPTH_GEOMETRY_TOL_M, HAND_TOL_M, REPROJECTION_TOL_PX,  # noqa: E402
+                                      depth_segm_tolerance, verify_dataset)
 from obman_gen.dataset.writer import read_meta  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
@@ -191,11 +192,110 @@ def test_depth_disagrees_with_segmentation(ds):
 def test_hand_pose_does_not_reproduce_verts(ds, hand_model):
     def bend(meta):
         meta["hand_pose"] = np.asarray(meta["hand_pose"]).copy()
-        meta["hand_pose"][6:9] += 0.3  # an index joint: the verts no longer follow
+        meta["hand_pose"][6:9] += 0.3  # an index joint: the verts and keypoints no longer follow
 
     _edit_meta(ds, 2, bend)
-    assert verify_dataset(ds).ok  # without the hand model this check cannot run
-    _only(ds, r"^train/00000002: hand_pose/hand_trans reproduce verts_3d only to [\d.]+ mm$", hand=hand_model)
+    # The dataset's own hand model (hand_model/) is used, with or without the caller's.
+    for hand in (None, hand_model):
+        probs = _only(ds, r"^train/00000002: (hand_pose/shape/hand_trans reproduce verts_3d only to [\d.]+ mm$|"
+                          r"coords_3d rows \[.*'index_tip'\] are not the hand's joints)", hand=hand, n=2)
+        assert "index_tip" in probs[1]
+
+
+def _move_keypoints(meta, rows, delta) -> None:
+    """coords_3d rows moved by ``delta`` (m) or to another row's place, coords_2d re-projected (so only
+    the hand-model check can see it)."""
+    c = np.asarray(meta["coords_3d"], np.float64).copy()
+    if callable(delta):
+        c = delta(c)
+    else:
+        c[rows] += delta
+    meta["coords_3d"] = c.astype(np.float32)
+    K = np.asarray(meta["cam_intr"], np.float64)
+    uv = (np.asarray(meta["coords_3d"], np.float64) * [1.0, -1.0, -1.0]) @ K.T
+    meta["coords_2d"] = (uv[:, :2] / uv[:, 2:]).astype(np.float32)
+
+
+def test_swapped_fingers_in_the_keypoints(ds):
+    """ObMan's classic bug: the ring and little finger rows exchanged in coords_3d (and coords_2d)."""
+    ring, pinky = [13, 14, 15, 16], [17, 18, 19, 20]
+
+    def swap(c):
+        c[ring + pinky] = c[pinky + ring]
+        return c
+
+    _edit_meta(ds, 0, lambda meta: _move_keypoints(meta, None, swap))
+    _only(ds, r"^train/00000000: coords_3d rows \['ring1', 'ring2', 'ring3', 'ring_tip', 'pinky1', 'pinky2', "
+              r"'pinky3', 'pinky_tip'\] are not the hand's joints and tip vertices")
+
+
+@pytest.mark.parametrize("factor, caught", [(0.5, False), (2.0, True)])
+def test_keypoint_tolerance(ds, factor, caught):
+    """A keypoint half the tolerance off the posed hand passes; twice the tolerance is named."""
+    _edit_meta(ds, 1, lambda meta: _move_keypoints(meta, [8], [0.0, 0.0, factor * HAND_TOL_M]))
+    if caught:
+        _only(ds, r"^train/00000001: coords_3d rows \['index_tip'\] are not the hand's joints")
+    else:
+        assert verify_dataset(ds).ok
+
+
+@pytest.mark.parametrize("factor, caught", [(0.5, False), (2.0, True)])
+def test_vertex_tolerance(ds, factor, caught):
+    def move(meta):
+        v = np.asarray(meta["verts_3d"], np.float64).copy()
+        v[100] += [factor * HAND_TOL_M, 0.0, 0.0]
+        meta["verts_3d"] = v.astype(np.float32)
+
+    _edit_meta(ds, 2, move)
+    if caught:
+        _only(ds, r"^train/00000002: hand_pose/shape/hand_trans reproduce verts_3d only to 0\.20 mm$")
+    else:
+        assert verify_dataset(ds).ok
+
+
+def _rewrite_depth(root: Path, index: int, view: str, fn) -> None:
+    """One view's depth changed by ``fn`` (metres -> metres on the foreground), in the EXR and the 8-bit
+    PNG alike (re-encoded, with the meta's ranges), so only the check against the meshes can see it."""
+    import OpenEXR
+
+    from obman_gen.dataset.depth8 import encode_depth8
+
+    paths = sample_paths(root, "train", index)
+    chans = {k: np.array(v.pixels, np.float32) for k, v in OpenEXR.File(str(paths["depth_exr"])).channels().items()}
+    fg = chans[view] > 0
+    chans[view][fg] = fn(chans[view][fg].astype(np.float64)).astype(np.float32)
+    c = ("HO", "H", "O").index(view)
+    png = cv2.imread(str(paths["depth"]), cv2.IMREAD_UNCHANGED)
+    png[..., c], near, far = encode_depth8(np.where(fg, chans[view], np.inf))
+    assert cv2.imwrite(str(paths["depth"]), png)
+    # (OpenEXR.File takes the dict's arrays over as its channels.)
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, chans).write(
+        str(paths["depth_exr"]))
+    prefix = ("", "hand_", "obj_")[c]
+
+    def ranges(meta):
+        meta[f"{prefix}depth_min"], meta[f"{prefix}depth_max"] = far, near
+        meta[f"{prefix}depth_near"], meta[f"{prefix}depth_far"] = near, far
+
+    _edit_meta(root, index, ranges)
+
+
+def test_depth_scaled_by_one_percent(ds):
+    """A renderer that scales the HO depth by 1.01 (EXR and 8-bit consistent): the depth no longer
+    matches the posed meshes."""
+    _rewrite_depth(ds, 0, "HO", lambda d: 1.01 * d)
+    _only(ds, r"^train/00000000: depth HO differs from the posed hand and object meshes by more than 0\.5 mm on "
+              r"\d+ of \d+ pixels")
+
+
+@pytest.mark.parametrize("factor, caught", [(0.4, False), (2.0, True)])
+def test_depth_geometry_tolerance(ds, factor, caught):
+    """The object view's depth moved back by 0.4x the tolerance passes; by 2x it is named."""
+    _rewrite_depth(ds, 1, "O", lambda d: d + factor * DEPTH_GEOMETRY_TOL_M)
+    if caught:
+        _only(ds, r"^train/00000001: depth O differs from the posed hand and object meshes")
+    else:
+        assert verify_dataset(ds).ok
 
 
 def test_affine_transform_off_the_object_mask(ds):
@@ -205,7 +305,10 @@ def test_affine_transform_off_the_object_mask(ds):
         meta["affine_transform"] = A
 
     _edit_meta(ds, 0, shift)
-    _only(ds, r"^train/00000000: only \d+% of the object model, moved by affine_transform, projects onto")
+    # The depth where the moved object still overlaps its pixels no longer matches it either.
+    probs = _only(ds, r"^train/00000000: (only \d+% of the object model, moved by affine_transform, projects onto|"
+                      r"depth (HO|O) differs from the posed hand and object meshes)", n=3)
+    assert re.search(r"only \d+% of the object model", probs[0])
 
 
 def test_coords_2d_off_the_projection_of_coords_3d(ds):
@@ -214,6 +317,19 @@ def test_coords_2d_off_the_projection_of_coords_3d(ds):
 
     _edit_meta(ds, 1, shift)
     _only(ds, r"^train/00000001: coords_2d differs from the projection of coords_3d by 0\.5000 px$")
+
+
+@pytest.mark.parametrize("factor, caught", [(0.5, False), (2.0, True)])
+def test_reprojection_tolerance(ds, factor, caught):
+    """coords_2d half the tolerance off the projection passes; twice the tolerance is named."""
+    def shift(meta):
+        meta["coords_2d"] = (np.asarray(meta["coords_2d"], np.float64) + [0.0, factor * REPROJECTION_TOL_PX])
+
+    _edit_meta(ds, 2, shift)
+    if caught:
+        _only(ds, r"^train/00000002: coords_2d differs from the projection of coords_3d by 0\.0020 px$")
+    else:
+        assert verify_dataset(ds).ok
 
 
 def test_cam_intr_is_not_the_dataset_camera(ds):

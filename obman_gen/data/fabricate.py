@@ -1,9 +1,10 @@
 """Fabricated ObMan-layout samples for the loader's tests and benchmark.
 
-Not renders: convex silhouettes of a random hand (21 joints, V vertices) and a box object
-projected with the real camera, planar depth, flat colours. Every annotation is consistent
-with the files (coords_2d = K·diag(1,−1,−1)·coords_3d; the object box moved by
-affine_transform covers the object pixels; depth PNG/EXR from the same float depth).
+Not renders: the embedded hand in a random pose and a box object, rasterised with the real camera
+(labels and planar depth at the pixel centres, as Cycles' passes), flat colours. Every annotation
+is the geometry's (verts_3d and coords_3d are the hand posed by hand_pose and hand_trans;
+coords_2d = K·diag(1,−1,−1)·coords_3d; the box moved by affine_transform covers the object pixels;
+depth PNG/EXR from the same float depth), so ``verify`` passes on them.
 Two flavours per sample:
 
 - ``ours``: written by obman_gen's own writer (``encode_sample_files`` / ``write_sample`` /
@@ -76,44 +77,65 @@ def _project(K: np.ndarray, X: np.ndarray) -> np.ndarray:
     return uv[:, :2] / uv[:, 2:]
 
 
-def _fill_hull(shape: tuple[int, int], uv: np.ndarray) -> np.ndarray:
-    """Mask of the convex hull of points (edge-convention px), rasterised at pixel centres."""
-    mask = np.zeros(shape, np.uint8)
-    pts = np.round((uv - 0.5) * 16).astype(np.int32)  # cv2 draws in centre convention; 4 fractional bits
-    cv2.fillConvexPoly(mask, cv2.convexHull(pts), 1, lineType=cv2.LINE_8, shift=4)
-    return mask.astype(bool)
+_HAND: dict[str, Any] = {}
+
+
+def _hand():
+    """The shipped embedded right hand (loaded once)."""
+    if "right" not in _HAND:
+        from obman_gen.hand.model import load_hand_model
+
+        _HAND["right"] = load_hand_model("right")
+    return _HAND["right"]
+
+
+class _Cam:
+    def __init__(self, K: np.ndarray, size: int):
+        self.width = self.height = size
+        self.focal, self.cx, self.cy = float(K[0, 0]), float(K[0, 2]), float(K[1, 2])
 
 
 def fabricate_views(rng: np.random.Generator, size: int = 256, n_verts: int = 778) -> tuple[dict, dict]:
     """One sample's three views {HO,H,O: (rgb (S,S,3) uint8 RGB, labels (S,S) uint8, depth (S,S) m, inf bg)}
-    and its geometric annotations (Blender camera frame, metres)."""
+    and its geometric annotations (Blender camera frame, metres).
+
+    The embedded hand posed by a random pose, its middle MCP on a random point 0.5-0.8 m in front of the
+    camera, and a box beside it, rasterised at the pixel centres (labels and planar depth, as Cycles'
+    passes): every annotation is what the geometry gives. ``n_verts`` other than the hand's 778 pads
+    (or cuts) ``verts_3d``, for a dataset whose hand is not the model's.
+    """
+    from obman_gen.geometry.raster import rasterize
+    from obman_gen.hand.schema import ROOT_KEYPOINT
+
+    hand = _hand()
     K = np.array([[480.0 * size / 256, 0, size / 2], [0, 480.0 * size / 256, size / 2], [0, 0, 1]])
     z = rng.uniform(0.5, 0.8)
     root = np.array([rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04), -z])
-    joints = root + rng.normal(scale=0.035, size=(21, 3)) * np.array([1, 1, 0.3])
-    joints[0] = root
-    verts = joints[rng.integers(0, 21, n_verts)] + rng.normal(scale=0.008, size=(n_verts, 3))
-    bv, _ = box_mesh()
-    s = rng.uniform(0.12, 0.2)
     R = _rotation(rng)
-    t = root + np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), -0.03])
+    angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))
+    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    rotvec = axis / max(np.linalg.norm(axis), 1e-12) * angle
+    pose = np.concatenate([rotvec, rng.normal(scale=0.15, size=45)])
+    rest = hand.forward(pose=pose[None])
+    trans = root - rest.keypoints[0, ROOT_KEYPOINT]
+    verts, joints = rest.verts[0] + trans, rest.keypoints[0] + trans
+    bv, bf = box_mesh()
+    s = rng.uniform(0.12, 0.2)
+    t = root + np.array([rng.choice([-1.0, 1.0]) * rng.uniform(0.05, 0.08), rng.uniform(-0.05, 0.05), -0.03])
     A = np.eye(4)
-    A[:3, :3], A[:3, 3] = s * R, t
+    A[:3, :3], A[:3, 3] = s * _rotation(rng), t
     obj_cam = bv @ A[:3, :3].T + A[:3, 3]
 
-    shape = (size, size)
-    hand = _fill_hull(shape, _project(K, verts))
-    palm = _fill_hull(shape, _project(K, joints[[0, 1, 5, 9, 13, 17]])) & hand
-    obj = _fill_hull(shape, _project(K, obj_cam))
-    yy, xx = np.mgrid[:size, :size].astype(np.float64)
-    d_hand = np.where(hand, -joints[:, 2].mean() + 0.01 * (xx / size - 0.5), np.inf)
-    d_obj = np.where(obj, -t[2] + 0.03 * (yy / size - 0.5), np.inf)
-    hand_lab = np.where(palm, 22, np.where(hand, 24, 0)).astype(np.uint8)
-    obj_lab = np.where(obj, 100, 0).astype(np.uint8)
-    front = d_hand <= d_obj
-    ho_lab = np.where(front, hand_lab, obj_lab).astype(np.uint8)
-    d_ho = np.minimum(d_hand, d_obj)
+    faces = np.asarray(hand.faces)
+    palm = (hand.part_labels[faces] == 0).all(axis=1)
+    hand_faces_lab = np.where(palm, 22, 24)
+    (ho_lab, d_ho), (hand_lab, d_hand), (obj_lab, d_obj) = rasterize(
+        [verts, obj_cam], [faces, bf], [hand_faces_lab, np.full(len(bf), 100)], _Cam(K, size),
+        [[True, True], [True, False], [False, True]])
+    if n_verts != len(verts):
+        verts = np.resize(verts, (n_verts, 3))
 
+    yy, xx = np.mgrid[:size, :size].astype(np.float64)
     bg = np.stack([xx / size * 200 + 30, yy / size * 150 + 50, np.full_like(xx, 90.0)], -1)
     bg = (bg + rng.uniform(-20, 20, 3)).clip(0, 255)
 
@@ -123,21 +145,23 @@ def fabricate_views(rng: np.random.Generator, size: int = 256, n_verts: int = 77
         img[(lab > 0) & (lab != 100)] = SKIN
         return img.astype(np.uint8)
 
-    views = {"HO": SimpleNamespace(rgb=paint(ho_lab), labels=ho_lab, depth=d_ho),
-             "H": SimpleNamespace(rgb=paint(hand_lab), labels=hand_lab, depth=d_hand),
-             "O": SimpleNamespace(rgb=paint(obj_lab), labels=obj_lab, depth=d_obj)}
+    depth = {k: d.astype(np.float64) for k, d in (("HO", d_ho), ("H", d_hand), ("O", d_obj))}
+    views = {"HO": SimpleNamespace(rgb=paint(ho_lab), labels=ho_lab, depth=depth["HO"]),
+             "H": SimpleNamespace(rgb=paint(hand_lab), labels=hand_lab, depth=depth["H"]),
+             "O": SimpleNamespace(rgb=paint(obj_lab), labels=obj_lab, depth=depth["O"])}
     geom = {"K": K, "coords_2d": _project(K, joints), "coords_3d": joints, "verts_3d": verts, "affine_transform": A,
-            "obj_scale": s, "hand_trans": root}
+            "obj_scale": s, "hand_trans": trans, "hand_pose": pose,
+            "pca_pose": pose[3:] @ np.linalg.inv(hand.hands_components)}
     return views, geom
 
 
 def _meta(rng: np.random.Generator, geom: dict, class_id: str, sample_id: str, ranges: dict) -> dict:
-    hand_pose = rng.normal(scale=0.3, size=48)
+    hand_pose = geom["hand_pose"]
     meta = {
         "coords_2d": geom["coords_2d"].astype(np.float32), "coords_3d": geom["coords_3d"].astype(np.float32),
         "verts_3d": geom["verts_3d"].astype(np.float32), "side": "right",
-        "hand_pose": hand_pose.astype(np.float32), "pca_pose": rng.normal(size=45).astype(np.float32),
-        "mano_pose": rng.normal(size=45).astype(np.float32), "hand_trans": geom["hand_trans"].astype(np.float32),
+        "hand_pose": hand_pose.astype(np.float32), "pca_pose": geom["pca_pose"].astype(np.float32),
+        "mano_pose": geom["pca_pose"].astype(np.float32), "hand_trans": geom["hand_trans"].astype(np.float32),
         "hand_global_rot": hand_pose[:3].astype(np.float32), "shape": np.zeros(10, np.float32),
         "class_id": class_id, "sample_id": sample_id,
         "affine_transform": geom["affine_transform"].astype(np.float32), "obj_scale": float(geom["obj_scale"]),

@@ -30,7 +30,7 @@ import numpy as np
 
 from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences, sha256_file
 from obman_gen.dataset.depth8 import decode_depth8
-from obman_gen.dataset.layout import SPLITS, sample_paths
+from obman_gen.dataset.layout import KEYPOINT_ORDER, SPLITS, hand_model_file, sample_paths
 from obman_gen.dataset.meta import REQUIRED_META_KEYS
 from obman_gen.dataset.writer import read_meta
 from obman_gen.safe_pickle import safe_load
@@ -164,25 +164,122 @@ def depth_segm_tolerance(width: int) -> float:
 CONTACT_STRIDE = 8
 #: Recomputed contact distances may differ from the stored float32 ones by this much (m).
 CONTACT_TOL_M = 1e-5
+#: verts_3d and coords_3d may differ from the hand model posed by the meta's pose by this much (m):
+#: float32 storage moves them by about 1e-7 m; a swapped finger by centimetres.
+HAND_TOL_M = 1e-4
+#: The EXR depth may differ from the posed meshes' depth at a pixel's centre by this much (m): the
+#: float32 depth and the rasteriser agree to about 0.2 mm on 256² frames (a silhouette's
+#: pixel); a depth scaled by 1 + 1e-3 is off by 0.5-0.8 mm at the hand's 0.5-0.8 m.
+DEPTH_GEOMETRY_TOL_M = 0.5e-3
+#: ... except on this share of the compared pixels, and at least this many: a ray through an edge
+#: shared by two triangles, or along a silhouette against the body, may see another surface than
+#: the rasteriser (single pixels, about 1 in 5,000).
+DEPTH_GEOMETRY_OUTLIERS = 0.005
+DEPTH_GEOMETRY_OUTLIERS_MIN = 2
+#: coords_2d may differ from the projection of coords_3d by this much (px): float32 rounding of
+#: both moves it by about 1e-5 px.
+REPROJECTION_TOL_PX = 1e-3
 
 
-def _hand_faces(root: Path, side: str, hand=None, _cache: dict = {}) -> np.ndarray:  # noqa: B006 - a file cache
-    """(F,3) faces of the dataset's hand of ``side``: the given model's, else ``hand_model/``'s."""
-    if hand is not None and getattr(hand, "side", None) == side:
-        return np.asarray(hand.faces)
-    key = (str(root), side)
+def _sample_hand(root: Path, side: str, hand=None, _cache: dict = {}):  # noqa: B006 - a file cache
+    """The hand model of ``side`` the dataset was rendered with: its ``hand_model/`` file (cached by
+    path, size and time), else ``hand`` if it is of that side; None when neither exists."""
+    from obman_gen.hand.model import load_hand_file
+
+    path = hand_model_file(root, side)
+    if path is None or not path.is_file():
+        return hand if hand is not None and getattr(hand, "side", None) == side else None
+    st = path.stat()
+    key = (str(path), side, st.st_size, st.st_mtime_ns)
     if key not in _cache:
-        from obman_gen.hand.mano_pkl import read_mano_pkl
-
-        d = root / "hand_model"
-        for cand in (d / f"EMBEDDED_{side.upper()}.pkl", d / f"MANO_{side.upper()}.pkl"):
-            if cand.is_file():
-                break
-        else:
-            ref = d / f"MANO_{side.upper()}.pkl.source.txt"
-            cand = Path(ref.read_text().splitlines()[0].strip())
-        _cache[key] = np.asarray(read_mano_pkl(cand)["f"], np.int64)
+        with _blame(path):
+            _cache[key] = load_hand_file(path, side, "embedded" if path.name.startswith("EMBEDDED") else "mano")
     return _cache[key]
+
+
+def _hand_faces(root: Path, side: str, hand=None) -> np.ndarray:
+    """(F,3) faces of the dataset's hand of ``side``."""
+    model = _sample_hand(root, side, hand)
+    if model is None:
+        raise FileProblem(root / "hand_model", f"no {side} hand model file")
+    return np.asarray(model.faces, np.int64)
+
+
+def keypoints_by_name(hand, verts: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """(21,3) the keypoints of the layout's :data:`KEYPOINT_ORDER` looked up by name in one posed
+    hand: joints (16,3) in the model's ``joint_names`` order, tips the model's tip vertices of
+    ``verts`` (V,3). Independent of the hand model's own keypoint table, which it checks."""
+    rows = []
+    for name in KEYPOINT_ORDER:
+        if name.endswith("_tip"):
+            rows.append(verts[hand.tip_vertex_ids[name.removesuffix("_tip")]])
+        else:
+            rows.append(joints[list(hand.joint_names).index(name)])
+    return np.stack(rows)
+
+
+def check_hand_pose(where: str, meta: dict[str, Any], hand) -> list[str]:
+    """``hand_pose``, ``shape`` and ``hand_trans`` reproduce ``verts_3d`` and ``coords_3d`` (the
+    model's joints and tip vertices, by name), within :data:`HAND_TOL_M`."""
+    shape = np.asarray(meta.get("shape", np.zeros(10)), np.float64).reshape(1, -1)
+    out = hand.forward(pose=np.asarray(meta["hand_pose"], np.float64).reshape(1, -1), betas=shape,
+                       trans=np.asarray(meta["hand_trans"], np.float64).reshape(1, 3))
+    probs = []
+    e = np.abs(out.verts[0] - np.asarray(meta["verts_3d"], np.float64)).max()
+    if e > HAND_TOL_M:
+        probs.append(f"{where}: hand_pose/shape/hand_trans reproduce verts_3d only to {e * 1e3:.2f} mm")
+    want = keypoints_by_name(hand, out.verts[0], out.joints[0])
+    err = np.abs(want - np.asarray(meta["coords_3d"], np.float64)).max(axis=1)
+    bad = np.flatnonzero(err > HAND_TOL_M)
+    if len(bad):
+        probs.append(f"{where}: coords_3d rows {[KEYPOINT_ORDER[i] for i in bad]} are not the hand's joints and "
+                     f"tip vertices posed by hand_pose/shape/hand_trans (off by up to {err.max() * 1e3:.2f} mm)")
+    return probs
+
+
+class _Intrinsics:
+    """The pinhole camera of a sample's ``cam_intr`` (what the rasteriser reads)."""
+
+    def __init__(self, K: np.ndarray, width: int, height: int):
+        self.width, self.height = width, height
+        self.focal, self.cx, self.cy = float(K[0, 0]), float(K[0, 2]), float(K[1, 2])
+
+
+def check_depth_geometry(where: str, exr: dict[str, np.ndarray], segm: np.ndarray, K: np.ndarray,
+                         hand_verts: np.ndarray | None, hand_faces: np.ndarray, obj_verts: np.ndarray,
+                         obj_faces: np.ndarray) -> list[str]:
+    """The EXR depth of each view against the posed meshes: a pixel the segmentation gives to the hand
+    (object) shows that mesh's nearest surface, so its depth is the mesh's own depth rasterised at the
+    pixel centre (the ray Cycles' first sample takes), within :data:`DEPTH_GEOMETRY_TOL_M`, on all but
+    a few pixels (:data:`DEPTH_GEOMETRY_OUTLIERS`).
+
+    Args:
+        exr: view ('HO', 'H', 'O') -> (H,W) planar camera-z depth (m).
+        segm: (H,W,3) label images, channel order HO, H, O (as ``cv2.imread(p, 1)`` gives).
+        K: (3,3) intrinsics; hand_verts (V,3) (None: the rendered hand is not this mesh, as SMPL+H's
+            own hand), obj_verts (N,3): Blender camera frame (m).
+    """
+    from obman_gen.geometry.raster import rasterize
+
+    hgt, wid = segm.shape[:2]
+    meshes = [(obj_verts, obj_faces, [100])] + ([] if hand_verts is None else
+                                                [(hand_verts, hand_faces, sorted(HAND_LABELS))])
+    alone = rasterize([m[0] for m in meshes], [m[1] for m in meshes], [np.ones(len(m[1])) for m in meshes],
+                      _Intrinsics(K, wid, hgt), [[i == k for i in range(len(meshes))] for k in range(len(meshes))])
+    probs = []
+    for c, view in enumerate(("HO", "H", "O")):
+        got, want = [], []
+        for (_, _, labels), (lab, dep) in zip(meshes, alone):
+            on = (lab > 0) & np.isin(segm[..., c], labels)
+            got.append(np.asarray(exr[view], np.float64)[on])
+            want.append(dep[on].astype(np.float64))
+        d = np.abs(np.concatenate(got) - np.concatenate(want))
+        off = d > DEPTH_GEOMETRY_TOL_M
+        if off.sum() > max(DEPTH_GEOMETRY_OUTLIERS_MIN, DEPTH_GEOMETRY_OUTLIERS * len(d)):
+            probs.append(f"{where}: depth {view} differs from the posed hand and object meshes by more than "
+                         f"{DEPTH_GEOMETRY_TOL_M * 1e3:g} mm on {off.sum()} of {len(d)} pixels (median "
+                         f"{np.median(d) * 1e3:.2f} mm)")
+    return probs
 
 
 def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np.ndarray, o: np.ndarray,
@@ -260,7 +357,7 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     uv = X @ K.T
     uv = uv[:, :2] / uv[:, 2:]
     err = np.abs(uv - np.asarray(meta["coords_2d"], dtype=np.float64)).max()
-    if err > 1e-3:
+    if err > REPROJECTION_TOL_PX:
         probs.append(f"{where}: coords_2d differs from the projection of coords_3d by {err:.4f} px")
     imgs: dict[str, np.ndarray] = {}
     for key in ("segm", "depth", "rgb", "rgb_hand", "rgb_obj"):
@@ -327,12 +424,11 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         if fg.any() and np.abs(dec[fg] - ref[fg]).max() > span / 254 * 0.51 + 1e-6:
             probs.append(f"{where}: depth {view}: 8-bit decode differs from the EXR by "
                          f"{np.abs(dec[fg] - ref[fg]).max() * 1e3:.2f} mm")
-    if hand is not None:
-        out = hand.forward(pose=np.asarray(meta["hand_pose"], np.float64)[None],
-                           trans=np.asarray(meta["hand_trans"], np.float64)[None])
-        e = np.abs(out.verts[0] - meta["verts_3d"]).max()
-        if e > 1e-4:
-            probs.append(f"{where}: hand_pose/hand_trans reproduce verts_3d only to {e * 1e3:.2f} mm")
+    model_hand = _sample_hand(root, str(meta["side"]), hand)
+    if model_hand is None:
+        probs.append(f"{where}: no {meta['side']} hand model in {root / 'hand_model'} to check hand_pose against")
+    else:
+        probs += check_hand_pose(where, meta, model_hand)
     obj_pkl = root / Path(meta["obj_path"]).with_suffix(".pkl")
     if not obj_pkl.is_file():
         probs.append(f"{where}: object model {obj_pkl} missing")
@@ -354,6 +450,11 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
     if on < 0.95:
         probs.append(f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
                      f"the object's pixels (within {r} px)")
+    if exr is not None and model_hand is not None:
+        # SMPL+H renders its own hand (the MANO annotations follow a fit to it): only the object is compared.
+        hand_v = None if meta.get("body_model") == "smplh" else np.asarray(meta["verts_3d"], np.float64)
+        probs += check_depth_geometry(where, exr, segm, K, hand_v,
+                                      np.asarray(model_hand.faces, np.int64), v @ A[:3, :3].T + A[:3, 3], obj_f)
     probs += check_added_annotations(root, where, meta, ho, o, None if exr is None else exr["HO"], v, obj_f, hand)
     return probs
 
