@@ -20,8 +20,7 @@ from test_render_pipeline import _cfg, _render, planned  # noqa: E402,F401  (pla
 
 from obman_gen.dataset.card import sha256_file  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
-from obman_gen.dataset.verify import (DEPTH_GEOMETRY_TOL_M, HAND_TOL_M, REPROJECTION_TOL_PX,  # noqa: E402
-                                      depth_segm_tolerance, verify_dataset)
+from obman_gen.dataset.verify import depth_segm_tolerance, verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
@@ -229,21 +228,24 @@ def test_swapped_fingers_in_the_keypoints(ds):
               r"'pinky3', 'pinky_tip'\] are not the hand's joints and tip vertices")
 
 
-@pytest.mark.parametrize("factor, caught", [(0.5, False), (2.0, True)])
-def test_keypoint_tolerance(ds, factor, caught):
-    """A keypoint half the tolerance off the posed hand passes; twice the tolerance is named."""
-    _edit_meta(ds, 1, lambda meta: _move_keypoints(meta, [8], [0.0, 0.0, factor * HAND_TOL_M]))
+# The tolerances below are the contract (docs/dataset_format.md, "What verify checks"), written out
+# here so that loosening verify's constants fails these tests.
+@pytest.mark.parametrize("off_m, caught", [(0.05e-3, False), (0.2e-3, True)])
+def test_keypoint_tolerance(ds, off_m, caught):
+    """A keypoint 0.05 mm off the posed hand passes; 0.2 mm is named (the tolerance: 0.1 mm)."""
+    _edit_meta(ds, 1, lambda meta: _move_keypoints(meta, [8], [0.0, 0.0, off_m]))
     if caught:
         _only(ds, r"^train/00000001: coords_3d rows \['index_tip'\] are not the hand's joints")
     else:
         assert verify_dataset(ds).ok
 
 
-@pytest.mark.parametrize("factor, caught", [(0.5, False), (2.0, True)])
-def test_vertex_tolerance(ds, factor, caught):
+@pytest.mark.parametrize("off_m, caught", [(0.05e-3, False), (0.2e-3, True)])
+def test_vertex_tolerance(ds, off_m, caught):
+    """A vertex 0.05 mm off the posed hand passes; 0.2 mm is named (the tolerance: 0.1 mm)."""
     def move(meta):
         v = np.asarray(meta["verts_3d"], np.float64).copy()
-        v[100] += [factor * HAND_TOL_M, 0.0, 0.0]
+        v[100] += [off_m, 0.0, 0.0]
         meta["verts_3d"] = v.astype(np.float32)
 
     _edit_meta(ds, 2, move)
@@ -288,10 +290,10 @@ def test_depth_scaled_by_one_percent(ds):
               r"\d+ of \d+ pixels")
 
 
-@pytest.mark.parametrize("factor, caught", [(0.4, False), (2.0, True)])
-def test_depth_geometry_tolerance(ds, factor, caught):
-    """The object view's depth moved back by 0.4x the tolerance passes; by 2x it is named."""
-    _rewrite_depth(ds, 1, "O", lambda d: d + factor * DEPTH_GEOMETRY_TOL_M)
+@pytest.mark.parametrize("off_m, caught", [(0.2e-3, False), (1e-3, True)])
+def test_depth_geometry_tolerance(ds, off_m, caught):
+    """The object view's depth moved back by 0.2 mm passes; by 1 mm it is named (the tolerance: 0.5 mm)."""
+    _rewrite_depth(ds, 1, "O", lambda d: d + off_m)
     if caught:
         _only(ds, r"^train/00000001: depth O differs from the posed hand and object meshes")
     else:
@@ -319,11 +321,11 @@ def test_coords_2d_off_the_projection_of_coords_3d(ds):
     _only(ds, r"^train/00000001: coords_2d differs from the projection of coords_3d by 0\.5000 px$")
 
 
-@pytest.mark.parametrize("factor, caught", [(0.5, False), (2.0, True)])
-def test_reprojection_tolerance(ds, factor, caught):
-    """coords_2d half the tolerance off the projection passes; twice the tolerance is named."""
+@pytest.mark.parametrize("off_px, caught", [(0.5e-3, False), (2e-3, True)])
+def test_reprojection_tolerance(ds, off_px, caught):
+    """coords_2d 0.0005 px off the projection passes; 0.002 px is named (the tolerance: 0.001 px)."""
     def shift(meta):
-        meta["coords_2d"] = (np.asarray(meta["coords_2d"], np.float64) + [0.0, factor * REPROJECTION_TOL_PX])
+        meta["coords_2d"] = (np.asarray(meta["coords_2d"], np.float64) + [0.0, off_px])
 
     _edit_meta(ds, 2, shift)
     if caught:

@@ -1,0 +1,160 @@
+"""Mutation check: plant known one-line bugs, one at a time, and show which tests fail.
+
+Each mutation replaces one exact line fragment (it must occur exactly once) in a copy of this
+checkout (tracked files and untracked ones git does not ignore, so uncommitted tests count), then
+runs pytest on that copy with this venv's Python. A mutation no test notices is "MISSED". The clean
+copy runs first on the same tests: a selection that fails unmutated says nothing.
+
+    python bench/mutation_check.py                 # every mutation, on its own tests
+    python bench/mutation_check.py NAME [NAME ...] # some of them
+    python bench/mutation_check.py --full          # each against the whole suite (slow tests included)
+    python bench/mutation_check.py --list
+
+The list below holds the bugs issue 23 found unnoticed (keypoint rows, verify's reprojection
+tolerance, the displacement and penetration filters, the HO depth scale, one random stream for
+every sample) and one per pinned threshold, order and seed since: add a line when you pin one.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Mutation:
+    name: str
+    path: str  # relative to the checkout
+    old: str  # must occur exactly once in the file
+    new: str
+    tests: tuple[str, ...]  # the tests that should notice (pytest node ids or files)
+    why: str = ""
+
+
+MUTATIONS: tuple[Mutation, ...] = (
+    # ---- the six of issue 23
+    Mutation("keypoints-ring-pinky-swapped", "obman_gen/hand/model.py",
+             "        return np.stack(cols, axis=1)",
+             "        return np.stack(cols[:13] + cols[17:] + cols[13:17], axis=1)",
+             ("tests/test_keypoint_order.py", "tests/test_render_pipeline.py::test_shard_renders_valid_obman_samples"),
+             "ObMan's classic bug: the ring and little finger rows of the 21 keypoints exchanged"),
+    Mutation("fingers-order-swapped", "obman_gen/hand/schema.py",
+             'FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")',
+             'FINGERS: tuple[str, ...] = ("thumb", "index", "middle", "pinky", "ring")',
+             ("tests/test_keypoint_order.py",), "the same swap in the schema's finger order"),
+    Mutation("verify-reprojection-100x", "obman_gen/dataset/verify.py",
+             "REPROJECTION_TOL_PX = 1e-3", "REPROJECTION_TOL_PX = 1e-1",
+             ("tests/test_verify_checks.py",), "verify's reprojection tolerance loosened 100x"),
+    Mutation("sim-displacement-ignored", "grasp_planner/planner.py",
+             "            if max_disp is not None and c.sim_displacement > max_disp:",
+             "            if False:",
+             ("tests/test_planner_thresholds.py",), "the simulated-displacement filter ignored"),
+    Mutation("penetration-10x", "grasp_planner/planner.py",
+             "        if c.penetration > params.max_penetration:",
+             "        if c.penetration > 10 * params.max_penetration:",
+             ("tests/test_planner_thresholds.py",), "the penetration limit loosened 10x"),
+    Mutation("ho-depth-1.01", "render/engine.py",
+             "                depth=p.depth,",
+             '                depth=p.depth * (1.01 if v == "HO" else 1.0),',
+             ("tests/test_render_pipeline.py::test_shard_renders_valid_obman_samples",),
+             "the HO depth scaled by 1.01 (EXR and 8-bit alike)"),
+    Mutation("one-random-stream", "render/sample.py",
+             "        rng = derive_rng(self.cfg.seed, stage, scene_id, attempt)",
+             "        rng = derive_rng(self.cfg.seed, stage, 0, attempt)",
+             ("tests/test_render_thresholds.py",), "every sample index gets the same random stream"),
+    # ---- verify's other tolerances
+    Mutation("verify-hand-tol-10x", "obman_gen/dataset/verify.py",
+             "HAND_TOL_M = 1e-4", "HAND_TOL_M = 1e-3",
+             ("tests/test_verify_checks.py",), "the keypoint and vertex tolerance loosened 10x"),
+    Mutation("verify-depth-geometry-10x", "obman_gen/dataset/verify.py",
+             "DEPTH_GEOMETRY_TOL_M = 0.5e-3", "DEPTH_GEOMETRY_TOL_M = 5e-3",
+             ("tests/test_verify_checks.py",), "the depth-against-geometry tolerance loosened 10x"),
+)
+
+
+def _copy_tree(dst: Path) -> None:
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, check=True,
+                           capture_output=True).stdout.decode().split("\0")
+    for rel in filter(None, files):
+        src = ROOT / rel
+        if src.is_file():
+            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst / rel)
+
+
+def _plant(tree: Path, m: Mutation) -> None:
+    p = tree / m.path
+    text = p.read_text()
+    n = text.count(m.old)
+    if n != 1:
+        raise SystemExit(f"{m.name}: {m.path} holds the line {m.old!r} {n} times (must be once): update the list")
+    p.write_text(text.replace(m.old, m.new))
+
+
+def _pytest(tree: Path, tests: tuple[str, ...]) -> tuple[int, list[str], float]:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf", *tests],
+                       cwd=tree, capture_output=True, text=True)
+    failed = re.findall(r"^FAILED (\S+)", r.stdout, re.M) + re.findall(r"^ERROR (\S+)", r.stdout, re.M)
+    return r.returncode, failed, time.perf_counter() - t0
+
+
+def run(mutations: list[Mutation], full: bool) -> int:
+    base = Path(tempfile.mkdtemp(prefix="obman_mut_"))
+    clean = base / "clean"
+    _copy_tree(clean)
+    # The copy's packages must be the ones imported (the venv's install is editable, of this checkout).
+    where = subprocess.run([sys.executable, "-c", "import obman_gen; print(obman_gen.__file__)"], cwd=clean,
+                           capture_output=True, text=True).stdout.strip()
+    if not where.startswith(str(clean)):
+        raise SystemExit(f"the copy imports obman_gen from {where}, not {clean}")
+    selections = {("tests",) if full else m.tests for m in mutations}
+    for sel in sorted(selections):
+        rc, failed, dt = _pytest(clean, sel)
+        print(f"clean tree on {' '.join(sel)}: {'passes' if rc == 0 else 'FAILS ' + ', '.join(failed)} ({dt:.0f} s)")
+        if rc != 0:
+            return 2
+    missed = 0
+    for m in mutations:
+        tree = base / m.name
+        shutil.copytree(clean, tree)
+        _plant(tree, m)
+        rc, failed, dt = _pytest(tree, ("tests",) if full else m.tests)
+        if rc == 0:
+            missed += 1
+        verdict = "caught by " + ", ".join(failed[:6]) + (f" (+{len(failed) - 6} more)" if len(failed) > 6 else "") \
+            if rc else "MISSED"
+        print(f"{m.name:32s} {verdict} ({dt:.0f} s)")
+        shutil.rmtree(tree, ignore_errors=True)
+    shutil.rmtree(base, ignore_errors=True)
+    print(f"{len(mutations) - missed} of {len(mutations)} mutations caught, {missed} missed")
+    return 1 if missed else 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", help="mutations to plant (default: all)")
+    ap.add_argument("--full", action="store_true", help="run the whole suite for each mutation")
+    ap.add_argument("--list", action="store_true", help="list the mutations and exit")
+    a = ap.parse_args()
+    if a.list:
+        for m in MUTATIONS:
+            print(f"{m.name:32s} {m.path}: {m.why}")
+        return 0
+    by_name = {m.name: m for m in MUTATIONS}
+    unknown = [n for n in a.names if n not in by_name]
+    if unknown:
+        raise SystemExit(f"unknown mutations {unknown}; --list shows them")
+    return run([by_name[n] for n in a.names] if a.names else list(MUTATIONS), a.full)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
