@@ -77,6 +77,13 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("verify-depth-geometry-10x", "obman_gen/dataset/verify.py",
              "DEPTH_GEOMETRY_TOL_M = 0.5e-3", "DEPTH_GEOMETRY_TOL_M = 5e-3",
              ("tests/test_verify_checks.py",), "the depth-against-geometry tolerance loosened 10x"),
+    # ---- the added annotations
+    Mutation("contact-threshold-2x", "obman_gen/dataset/contacts.py",
+             "CONTACT_THRESHOLD_M = 0.002", "CONTACT_THRESHOLD_M = 0.004",
+             ("tests/test_annotations.py",), "hand_contact's 2 mm doubled"),
+    Mutation("skin-tolerance-2x", "obman_gen/dataset/keypoint_visibility.py",
+             "SKIN_TOLERANCE_M = 0.005", "SKIN_TOLERANCE_M = 0.01",
+             ("tests/test_annotations.py",), "keypoint visibility's own-skin tolerance doubled"),
 )
 
 

@@ -102,6 +102,18 @@ def test_contact_maps_threshold_and_orientation():
     assert out["obj_points_hand_dist"][1] > 0.1
 
 
+@pytest.mark.parametrize("gap_m, contact", [(0.0015, True), (0.0025, False)])
+def test_contact_threshold_is_two_millimetres(gap_m, contact):
+    """A hand vertex 1.5 mm from the object is in contact, one 2.5 mm away is not (the documented 2 mm)."""
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    hand = trimesh.creation.icosphere(1, radius=0.02)
+    hand_v = hand.vertices + [0.05 + 0.02 + gap_m, 0, 0]  # the ball's nearest vertex gap_m off the +x face
+    out = contact_maps(hand_v, hand.faces, box.vertices, box.faces, np.array([[0.05, 0, 0]]))
+    nearest = int(np.argmin(out["hand_obj_dist"]))
+    assert out["hand_obj_dist"][nearest] == pytest.approx(gap_m, abs=1e-6)
+    assert bool(out["hand_contact"].any()) is contact  # the nearest vertex decides
+
+
 def _box_at(centre, size) -> tuple[np.ndarray, np.ndarray]:
     b = trimesh.creation.box(size)
     return b.vertices + np.asarray(centre), np.asarray(b.faces)
@@ -135,8 +147,10 @@ def test_keypoint_visibility_cases():
     got = keypoint_visibility(uv, xyz, depth, labels, "right", hand_v, hand_f)
     assert got.tolist() == [VISIBLE, VISIBLE, SELF_OCCLUDED, OCCLUDED_OBJECT, OCCLUDED_BODY, VISIBLE,
                             OCCLUDED_BODY, OUT_OF_FRAME, OUT_OF_FRAME, OUT_OF_FRAME]
-    # the tolerance in front of the own skin separates it from self-occlusion; a left hand's labels are 21/23
-    for off, want in ((-SKIN_TOLERANCE_M - 1e-3, SELF_OCCLUDED), (-SKIN_TOLERANCE_M + 1e-3, VISIBLE)):
+    # the tolerance in front of the own skin (5 mm, written out: the documented value) separates it
+    # from self-occlusion; a left hand's labels are 21/23
+    assert SKIN_TOLERANCE_M == 0.005
+    for off, want in ((-6e-3, SELF_OCCLUDED), (-4e-3, VISIBLE)):
         depth[0, 1] = skin + off
         assert keypoint_visibility(uv[1:2], xyz[1:2], depth, labels, "right", hand_v, hand_f)[0] == want
     assert keypoint_visibility(uv[6:7], xyz[6:7], depth, labels, "left", hand_v, hand_f)[0] == SELF_OCCLUDED
