@@ -68,14 +68,16 @@ def narrowest_width(mesh: trimesh.Trimesh) -> float:
         return aabb
 
 
-def check_size(mesh: trimesh.Trimesh, max_width: float) -> None:
-    """Refuse an object whose narrowest width (m) exceeds ``max_width`` (m): no grasp can span it."""
+def check_size(mesh: trimesh.Trimesh, max_width: float, configured: bool = False) -> None:
+    """Refuse an object whose narrowest width (m) exceeds ``max_width`` (m): no grasp can span it.
+    ``configured``: the limit is ``grasps.max_object_width_mm``'s, not the hand's span."""
     width = narrowest_width(mesh)
     if max_width > 0 and width > max_width:
+        limit = ("the limit grasps.max_object_width_mm" if configured else
+                 "the hand's span (thumb tip to farthest fingertip, flat hand)")
         raise ObjectNotPlannable(
-            f"too large: narrowest width {1e3 * width:.1f} mm exceeds the hand's span {1e3 * max_width:.1f} mm "
-            f"(thumb tip to farthest fingertip, flat hand); scale the object down (per-object scale) or raise "
-            f"grasps.max_object_width_mm")
+            f"too large: narrowest width {1e3 * width:.1f} mm exceeds {limit} of {1e3 * max_width:.1f} mm; scale "
+            f"the object down (per-object scale) or raise grasps.max_object_width_mm")
 
 
 def no_grasp_reason(mesh: trimesh.Trimesh, span: float, stats: dict) -> str:

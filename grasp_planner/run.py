@@ -103,7 +103,8 @@ def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerPara
         raise ValueError(f"{lib.mesh_path(object_id)}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
     mesh, notes = clean_for_planning(mesh)
     span = hand_span(model)
-    check_size(mesh, span if params.max_object_width is None else params.max_object_width)
+    check_size(mesh, span if params.max_object_width is None else params.max_object_width,
+               configured=params.max_object_width is not None)
     # One core per object: a BLAS thread pool only burns the other cores here (its matrices are
     # 3x3 to 6-D): 14.8 CPU-s against 8.8 on a bottle, the same wall time.
     with threadpool_limits(limits=1):
