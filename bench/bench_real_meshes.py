@@ -94,7 +94,7 @@ def _penetration_original(hand_v, hand_f, orig: trimesh.Trimesh) -> tuple[float,
 def measure(root: Path, names: list[str] | None = None, params=None) -> dict:
     from grasp_planner.grasp_file import grasp_path, read_grasp_file
     from grasp_planner.penetration import surface_distance
-    from grasp_planner.report import write_grasps_sheet
+    from obman_gen.viz.grasps import write_grasps_sheet
     from grasp_planner.run import plan_manifest
     from grasp_planner.planner import planner_params
     from obman_gen.config import load_config

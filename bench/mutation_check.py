@@ -87,7 +87,7 @@ MUTATIONS: tuple[Mutation, ...] = (
              "COLLISION_TOL = 0.001", "COLLISION_TOL = 0.0012",
              ("tests/test_planner_thresholds.py",), "the search's collision tolerance 1 -> 1.2 mm"),
     Mutation("zone-radius", "grasp_planner/contact_zones.py",
-             "radius: float = 0.003)", "radius: float = 0.0032)",
+             "ZONE_RADIUS_M = 0.003", "ZONE_RADIUS_M = 0.0032",
              ("tests/test_planner_thresholds.py",), "contact zones' vertex radius 3 -> 3.2 mm"),
     # ---- verify's other tolerances
     Mutation("verify-hand-tol-10x", "obman_gen/dataset/verify.py",

@@ -20,9 +20,14 @@ from grasp_planner.object_field import ObjectField
 from obman_gen.atomic import write_json
 from obman_gen.hand.model import HandModel
 
+#: metres: a hand vertex this close to the object (either side of its surface) touches it (the paper's 3 mm)
+ZONE_RADIUS_M = 0.003
+#: a vertex in contact in more than this share of the grasps belongs to a zone (the paper's 8%)
+ZONE_SHARE = 0.08
+
 
 def vertex_contact_share(model: HandModel, grasps: Iterable[tuple[np.ndarray, np.ndarray, ObjectField]],
-                         radius: float = 0.003) -> tuple[np.ndarray, int]:
+                         radius: float = ZONE_RADIUS_M) -> tuple[np.ndarray, int]:
     """(V,) share of grasps where each vertex is within ``radius`` of the object, and the grasp count.
 
     ``grasps`` yields (mano_pose (48,), mano_trans (3,), object field) in the object frame.
@@ -36,7 +41,7 @@ def vertex_contact_share(model: HandModel, grasps: Iterable[tuple[np.ndarray, np
     return hits / max(n, 1), n
 
 
-def zones_from_share(model: HandModel, share: np.ndarray, threshold: float = 0.08,
+def zones_from_share(model: HandModel, share: np.ndarray, threshold: float = ZONE_SHARE,
                      min_size: int = 3) -> list[np.ndarray]:
     """Connected regions (vertex id arrays, largest first) of vertices with share > threshold."""
     sel = share > threshold

@@ -132,9 +132,8 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
         log.info(f"wrote {p}")
     # Grasps for the first few objects of each category, then their picture and contact zones.
     from grasp_planner.planner import planner_params
-    from grasp_planner.report import write_grasps_sheet
+    from obman_gen.viz.grasps import write_grasps_sheet
     from grasp_planner.run import plan_manifest
-    from grasp_planner.zones_run import compute_contact_zones
     from obman_gen.objects.library import ObjectLibrary
 
     lib = ObjectLibrary(manifests / "objects.jsonl")
@@ -145,7 +144,7 @@ def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
                   mano_dir=cfg.paths.mano_dir or None, ids=ids,
                   jobs=cfg.demo.jobs, params=planner_params(cfg))
     log.info(f"wrote {write_grasps_sheet(_hand(cfg), manifests, root / 'grasps_sheet.png')}")
-    compute_contact_zones(cfg, manifests, root)
+    _contact_zones(cfg, manifests, root)
     # A small dataset of the train split, then its picture and a verification pass.
     import copy
 
@@ -188,11 +187,19 @@ def cmd_grasps(cfg: Config, args: argparse.Namespace) -> int:
     return 0 if summary.failed == 0 else 1  # the summary line says how many failed; why is in failed.jsonl
 
 
+def _contact_zones(cfg: Config, manifests: Path, picture_dir: Path) -> None:
+    """``contact_zones.json`` over the kept grasps, and its picture in ``picture_dir``."""
+    from grasp_planner.zones_run import compute_contact_zones
+    from obman_gen.viz.sheets import contact_zones_sheet
+
+    _, share, zones = compute_contact_zones(cfg, manifests)
+    log.info(f"wrote {contact_zones_sheet(_hand(cfg), share, zones, picture_dir / 'contact_zones.png')}")
+
+
 def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
     require("grasps", "contact-zones")
-    from grasp_planner.zones_run import compute_contact_zones
-
-    compute_contact_zones(cfg, Path(cfg.paths.manifests_dir), Path(args.out) if args.out else None)
+    manifests = Path(cfg.paths.manifests_dir)
+    _contact_zones(cfg, manifests, Path(args.out) if args.out else manifests)
     return 0
 
 

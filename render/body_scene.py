@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from obman_gen.assets import embedded_body
+from obman_gen.body.body_file import embedded_body
 from obman_gen.scene import MaterialSpec, MeshSpec
 from obman_gen.seeding import derive_rng
 

@@ -68,7 +68,7 @@ def test_four_views_agree_in_world_coordinates(multiview, hand_model):
         assert np.abs(m["world_to_cam"][:3, :3] - ref["world_to_cam"][:3, :3]).max() > 1e-2
         assert 0.5 <= m["z"] <= 0.8
     # the embedded body, posed from each view's own parameters, is one body in the world
-    from obman_gen.assets import embedded_body
+    from obman_gen.body.body_file import embedded_body
 
     body = embedded_body()
     posed = [_world(m, body.pose(m["body_pose"][None], m["body_root_rot"][None], m["body_root_trans"][None])[0][0])
@@ -81,7 +81,7 @@ def test_four_views_agree_in_world_coordinates(multiview, hand_model):
 
 def test_smplh_views_keep_the_body_in_the_world(planned_objects, tmp_path, hand_model):
     pytest.importorskip("smplx")
-    from obman_gen.assets import embedded_body
+    from obman_gen.body.body_file import embedded_body
     from obman_gen.body.smplh import load_smplh
     from obman_gen.body.smplh_export import write_embedded_smplh
 

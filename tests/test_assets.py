@@ -10,9 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from obman_gen.assets import (ASSET_DIR, BODY_FILE, HAND_FILES, MANIFEST_NAME, AssetError, asset_manifest,
-                              embedded_body, shipped_bytes)
-from obman_gen.body.body_file import BodyFileError, load_body, save_body
+from obman_gen.assets import ASSET_DIR, BODY_FILE, HAND_FILES, MANIFEST_NAME, AssetError, asset_manifest, shipped_bytes
+from obman_gen.body.body_file import BodyFileError, embedded_body, load_body, save_body
 
 
 def test_shipped_files_match_the_manifest():

@@ -24,7 +24,7 @@ def body():
     but not stable to the hand's last bits (built from the loaded hand, whose rest joints differ from
     those of the freshly generated hand by < 3e-17 m, its vertices move by up to 24 mm and its faces
     change; from the generated hand it reproduces the shipped file exactly)."""
-    from obman_gen.assets import embedded_body
+    from obman_gen.body.body_file import embedded_body
 
     return embedded_body()
 

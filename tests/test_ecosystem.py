@@ -118,7 +118,7 @@ import sys
 from pathlib import Path
 import numpy as np
 import render.engine, render.sample
-from obman_gen.assets import embedded_body
+from obman_gen.body.body_file import embedded_body
 from obman_gen.backgrounds.sources import EmbeddedPhotos
 from obman_gen.dataset.writer import write_object_model
 from obman_gen.hand import load_hand_model

@@ -281,7 +281,7 @@ def test_fit_to_hand_with_mocap(body, tmp_path):
 @pytest.fixture(scope="module")
 def embedded_smplh(tmp_path_factory, hand_model):
     from obman_gen.body.smplh_export import write_embedded_smplh
-    from obman_gen.assets import embedded_body
+    from obman_gen.body.body_file import embedded_body
 
     d = tmp_path_factory.mktemp("embedded_smplh")
     body = embedded_body()

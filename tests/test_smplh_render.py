@@ -35,7 +35,7 @@ SIZE = 64
 @pytest.fixture(scope="module")
 def smplh_dir(tmp_path_factory, hand_model):
     from obman_gen.body.smplh_export import write_embedded_smplh
-    from obman_gen.assets import embedded_body
+    from obman_gen.body.body_file import embedded_body
 
     d = tmp_path_factory.mktemp("smplh_models")
     write_embedded_smplh(d, embedded_body(), hand_model, gender="female", hand_scale=HAND_SCALE)

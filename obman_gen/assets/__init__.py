@@ -68,12 +68,3 @@ def embedded_hand_file(side: str) -> Path:
 def embedded_hand_bytes(side: str) -> bytes:
     """The embedded hand's MANO-format pickle, byte for byte what datasets carry in ``hand_model/``."""
     return shipped_bytes(HAND_FILES[side])
-
-
-@functools.cache
-def embedded_body():
-    """The shipped embedded body (:class:`obman_gen.body.BodyModel`), loaded once per process."""
-    from obman_gen.body.body_file import load_body
-
-    shipped_bytes(BODY_FILE)  # checksum first
-    return load_body(ASSET_DIR / BODY_FILE)

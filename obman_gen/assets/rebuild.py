@@ -27,7 +27,7 @@ EMBEDDED_SEED = 0
 def rebuild_assets(out_dir: str | Path = ASSET_DIR) -> dict[str, Any]:
     """Build and write the embedded hand (both sides) and body under ``out_dir``; return the manifest."""
     from obman_gen.body.body_file import save_body
-    from obman_gen.body.model import VERSION as BODY_VERSION, build_embedded_body
+    from obman_gen.body.build import VERSION as BODY_VERSION, build_embedded_body
     from obman_gen.hand.embedded import build_embedded_hand
     from obman_gen.hand.embedded.build import VERSION as HAND_VERSION
     from obman_gen.hand.mano_pkl import mano_pkl_bytes

@@ -10,7 +10,8 @@ that reach the camera. See :mod:`.attach` for how the frames compose.
 from .attach import (arm_clear, attach_hand, fit_body_to_wrist, hand_placement, hand_wrist_frame,
                      right_wrist_frame)
 from .camera import covers_camera
-from .model import BodyModel, build_embedded_body
+from .build import build_embedded_body
+from .model import BodyModel
 from .poses import LEG_POSTURES, RANGES, sample_body_pose
 from .skeleton import BODY_PART_LABELS, JOINT_NAMES, PARENTS
 

@@ -7,6 +7,7 @@ dicts, numbers, strings) is kept as a JSON tree whose array leaves name archive 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import json
 import os
@@ -83,3 +84,12 @@ def load_body(path: str | os.PathLike) -> BodyModel:
     except Exception as exc:  # zip, json, key and type errors all mean a damaged file
         raise BodyFileError(f"{path}: not a readable obman-gen body file ({type(exc).__name__}: {exc}); "
                             f"reinstall obman-gen, or rebuild the assets with `obman-gen hand --rebuild`") from exc
+
+
+@functools.cache
+def embedded_body() -> BodyModel:
+    """The shipped embedded body, checked against the assets' manifest and loaded once per process."""
+    from obman_gen.assets import ASSET_DIR, BODY_FILE, shipped_bytes
+
+    shipped_bytes(BODY_FILE)  # checksum first
+    return load_body(ASSET_DIR / BODY_FILE)

@@ -53,7 +53,7 @@ import scipy.sparse
 from scipy.spatial.transform import Rotation
 
 from ..errors import UserError
-from ..hand.mano_pkl import _to_numpy, load_model_pickle
+from ..hand.mano_pkl import chumpy_to_numpy, load_model_pickle
 from ..hand.schema import JOINT_NAMES as MANO_JOINT_NAMES
 from .skeleton import BODY_PART_LABELS
 
@@ -131,7 +131,7 @@ def read_smplh_pkl(path: str | os.PathLike) -> dict[str, Any]:
         raise SMPLHFileError(f"{path}: not a readable SMPL+H pickle ({type(exc).__name__}: {exc}); {FIX_HINT}") from exc
     if not isinstance(raw, dict):
         raise SMPLHFileError(f"{path}: expected a dict of model arrays, got {type(raw).__name__}; {FIX_HINT}")
-    return {str(k): _to_numpy(v, f"{path}[{k!r}]") for k, v in raw.items()}
+    return {str(k): chumpy_to_numpy(v, f"{path}[{k!r}]") for k, v in raw.items()}
 
 
 _REQUIRED = ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")

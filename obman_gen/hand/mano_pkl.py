@@ -76,17 +76,17 @@ def load_model_pickle(path: str | os.PathLike) -> Any:
         return safe_load(fh, extra_allowed=model_classes, encoding="latin1")
 
 
-def _to_numpy(obj: Any, where: str) -> Any:
+def chumpy_to_numpy(obj: Any, where: str) -> Any:
     """Resolve chumpy stubs (recursively) into numpy arrays."""
     if isinstance(obj, _ChumpyStub):
         st = obj._state
         if "a" in st and "idxs" in st:  # reordering.Select: a.ravel()[idxs] reshaped
-            a = np.asarray(_to_numpy(st["a"], where))
+            a = np.asarray(chumpy_to_numpy(st["a"], where))
             out = a.ravel()[np.asarray(st["idxs"]).ravel()]
             shape = st.get("preferred_shape")
             return out.reshape(shape) if shape is not None else out
         if "x" in st:  # ch.Ch: the value itself
-            return np.asarray(_to_numpy(st["x"], where))
+            return np.asarray(chumpy_to_numpy(st["x"], where))
         raise MANOFileError(
             f"{where}: chumpy object {type(obj).__name__} has no value this loader understands "
             f"(state keys {sorted(st)}); re-export the model with plain numpy arrays"
@@ -120,7 +120,7 @@ def read_mano_pkl(path: str | os.PathLike) -> dict[str, Any]:
         raise MANOFileError(f"{path}: not a readable MANO pickle ({type(exc).__name__}: {exc})") from exc
     if not isinstance(raw, dict):
         raise MANOFileError(f"{path}: expected a dict of model arrays, got {type(raw).__name__}")
-    data = {str(k): _to_numpy(v, f"{path}[{k!r}]") for k, v in raw.items()}
+    data = {str(k): chumpy_to_numpy(v, f"{path}[{k!r}]") for k, v in raw.items()}
     validate_mano_dict(data, path)
     return data
 

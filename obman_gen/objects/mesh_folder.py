@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 
 from obman_gen.objects.categories import CATEGORIES
-from obman_gen.objects.shapenet import ObjectRejected, _texture_image, shapenet_scale
+from obman_gen.objects.shapenet import ObjectRejected, texture_image, shapenet_scale
 from obman_gen.objects.sources import MESH_SUFFIXES, UNITS, MeshSource, SourceError
 from obman_gen.objects.validate import FACE_BUDGET, VOXEL_DIVISIONS, MeshLoadError, ValidationReport, load_mesh, repair_mesh
 
@@ -124,7 +124,7 @@ def prepare_mesh_object(obj: MeshFileObject, base_seed: int, face_budget: int = 
     if src.units == "category" and obj.category not in CATEGORIES:
         raise ObjectRejected(f"units = 'category' needs one of ObMan's categories {sorted(CATEGORIES)}, "
                              f"{obj.path} is filed under {obj.category!r}; give the mesh's units (m, cm, mm) instead")
-    texture = _texture_image(mesh)
+    texture = texture_image(mesh)
     override = obj.lookup(src.scale) or 1.0
     scale = UNITS.get(src.units, 1.0) * float(override)
     rot = up_rotation(src.up_axis)

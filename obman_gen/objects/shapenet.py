@@ -132,7 +132,7 @@ def shapenet_scale(extents: np.ndarray, category: str, base_seed: int, object_id
     return target / float(np.max(extents))
 
 
-def _texture_image(mesh: trimesh.Trimesh):
+def texture_image(mesh: trimesh.Trimesh):
     """The PIL image of a textured mesh's (packed) material, or None."""
     material = getattr(mesh.visual, "material", None)
     if material is None:
@@ -173,7 +173,7 @@ def prepare_shapenet_object(
         mesh = load_mesh(model.obj_path)
     except MeshLoadError as exc:
         raise ObjectRejected(exc.reason) from exc
-    texture = _texture_image(mesh)
+    texture = texture_image(mesh)
     repaired, report = repair_mesh(mesh, face_budget=face_budget, voxel_divisions=voxel_divisions)
     if not report.ok:
         raise ObjectRejected(report.reason or "failed validation")

@@ -32,12 +32,12 @@ def _shade(base, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(base, dtype=np.float64), (n, 3)).copy()
 
 
-def _value_jitter(rgb: np.ndarray, amount: np.ndarray) -> np.ndarray:
+def value_jitter(rgb: np.ndarray, amount: np.ndarray) -> np.ndarray:
     """Multiply brightness by (1 + amount) per texel (amount (n,))."""
     return np.clip(rgb * (1.0 + amount)[:, None], 0.0, 1.0)
 
 
-def _fine_cell(s: Surface, mm: float) -> float:
+def fine_cell(s: Surface, mm: float) -> float:
     """A noise lattice spacing (m) no finer than ~1.5 texels."""
     return max(mm, 1.5 * s.mm_per_texel) * 1e-3
 
@@ -49,8 +49,8 @@ def plastic(s: Surface, rng: np.random.Generator, color, roughness_noise: float 
     if n == 0:
         return c
     amt = roughness_noise * fbm3d(rng, s.P, 0.03, octaves=2, order=1) + 0.4 * roughness_noise * noise3d(
-        rng, s.P, _fine_cell(s, 0.6), order=1)
-    return _value_jitter(c, amt)
+        rng, s.P, fine_cell(s, 0.6), order=1)
+    return value_jitter(c, amt)
 
 
 def rubber(s: Surface, rng: np.random.Generator, color) -> np.ndarray:
@@ -58,8 +58,8 @@ def rubber(s: Surface, rng: np.random.Generator, color) -> np.ndarray:
     c = plastic(s, rng, color, 0.02)
     if len(s) == 0:
         return c
-    st = noise3d(rng, s.P, _fine_cell(s, 0.5), order=1)
-    return _value_jitter(c, 0.06 * st)
+    st = noise3d(rng, s.P, fine_cell(s, 0.5), order=1)
+    return value_jitter(c, 0.06 * st)
 
 
 def leatherette(s: Surface, rng: np.random.Generator, color) -> np.ndarray:
@@ -67,11 +67,11 @@ def leatherette(s: Surface, rng: np.random.Generator, color) -> np.ndarray:
     c = _shade(color, len(s))
     if len(s) == 0:
         return c
-    cell = _fine_cell(s, 1.2)
+    cell = fine_cell(s, 1.2)
     a = np.abs(noise3d(rng, s.P, cell, order=3))
     b = np.abs(noise3d(rng, s.P, 0.6 * cell, order=3))
     crease = np.clip(1 - np.minimum(a, b) / 0.35, 0, 1)
-    return _value_jitter(c, -0.35 * crease + 0.05 * fbm3d(rng, s.P, 0.02, octaves=2, order=1))
+    return value_jitter(c, -0.35 * crease + 0.05 * fbm3d(rng, s.P, 0.02, octaves=2, order=1))
 
 
 def brushed_metal(s: Surface, rng: np.random.Generator, color, axis: int | None = 0,
@@ -82,7 +82,7 @@ def brushed_metal(s: Surface, rng: np.random.Generator, color, axis: int | None 
     c = _shade(color, n)
     if n == 0:
         return c
-    cell = _fine_cell(s, 0.35)
+    cell = fine_cell(s, 0.35)
     if circular_about is not None:
         k = circular_about
         o = [i for i in range(3) if i != k]
@@ -95,7 +95,7 @@ def brushed_metal(s: Surface, rng: np.random.Generator, color, axis: int | None 
         st[axis] = 40.0
         streak = noise3d(rng, s.P, cell, stretch=tuple(st), order=1, rotate=False)
     low = fbm3d(rng, s.P, 0.04, octaves=2, order=1)
-    return _value_jitter(c, 0.05 * streak + 0.03 * low)
+    return value_jitter(c, 0.05 * streak + 0.03 * low)
 
 
 def polished_metal(s: Surface, rng: np.random.Generator, color) -> np.ndarray:
@@ -106,7 +106,7 @@ def painted_metal(s: Surface, rng: np.random.Generator, color) -> np.ndarray:
     c = plastic(s, rng, color, 0.02)
     if len(s) == 0:
         return c
-    return _value_jitter(c, 0.03 * noise3d(rng, s.P, _fine_cell(s, 0.4), order=1))
+    return value_jitter(c, 0.03 * noise3d(rng, s.P, fine_cell(s, 0.4), order=1))
 
 
 def glass(s: Surface, rng: np.random.Generator, tint) -> np.ndarray:
@@ -121,9 +121,9 @@ def ceramic(s: Surface, rng: np.random.Generator, color, speckle: float = 0.0) -
     if n == 0:
         return c
     pool = fbm3d(rng, s.P, 0.025, octaves=3, order=1)
-    c = _value_jitter(c, 0.02 * pool)
+    c = value_jitter(c, 0.02 * pool)
     if speckle > 0:
-        sp = noise3d(rng, s.P, _fine_cell(s, 0.5), order=1)
+        sp = noise3d(rng, s.P, fine_cell(s, 0.5), order=1)
         dots = smoothstep(2.0 - speckle, 2.6 - speckle, sp)
         c = mix(c, c * 0.35, 0.8 * dots)
     return c
@@ -133,7 +133,7 @@ def unglazed_clay(s: Surface, rng: np.random.Generator, color=(0.78, 0.68, 0.55)
     c = plastic(s, rng, color, 0.05)
     if len(s) == 0:
         return c
-    return _value_jitter(c, 0.08 * noise3d(rng, s.P, _fine_cell(s, 0.4), order=1))
+    return value_jitter(c, 0.08 * noise3d(rng, s.P, fine_cell(s, 0.4), order=1))
 
 
 def wood(s: Surface, rng: np.random.Generator, base=None, grain_axis: int = 0) -> np.ndarray:
@@ -155,8 +155,8 @@ def wood(s: Surface, rng: np.random.Generator, base=None, grain_axis: int = 0) -
     ring = ((r / spacing) + 0.6 * warp) % 1.0
     t = smoothstep(0.55, 0.95, ring) * (1 - smoothstep(0.95, 1.0, ring))
     c = mix(base, late, t)
-    grain = noise3d(rng, s.P, _fine_cell(s, 0.4), stretch=tuple(st), order=1, rotate=False)
-    return _value_jitter(c, 0.06 * grain)
+    grain = noise3d(rng, s.P, fine_cell(s, 0.4), stretch=tuple(st), order=1, rotate=False)
+    return value_jitter(c, 0.06 * grain)
 
 
 def knurled(s: Surface, rng: np.random.Generator, color, axis: int = 1, pitch_mm: float = 1.0) -> np.ndarray:
@@ -171,7 +171,7 @@ def knurled(s: Surface, rng: np.random.Generator, color, axis: int = 1, pitch_mm
     pitch = max(pitch_mm, 2.2 * s.mm_per_texel) * 1e-3
     count = max(12, int(round(2 * np.pi * np.median(r) / pitch)))
     ridge = 0.5 + 0.5 * np.cos(th * count)
-    return _value_jitter(c, -0.18 * ridge)
+    return value_jitter(c, -0.18 * ridge)
 
 
 def ribbed(s: Surface, rng: np.random.Generator, color, axis: int = 2, pitch_mm: float = 1.2) -> np.ndarray:
@@ -181,7 +181,7 @@ def ribbed(s: Surface, rng: np.random.Generator, color, axis: int = 2, pitch_mm:
         return c
     pitch = max(pitch_mm, 2.2 * s.mm_per_texel) * 1e-3
     ridge = 0.5 + 0.5 * np.cos(2 * np.pi * s.P[:, axis] / pitch)
-    return _value_jitter(c, -0.3 * ridge)
+    return value_jitter(c, -0.3 * ridge)
 
 
 def lens_glass(s: Surface, rng: np.random.Generator, axis: int = 2) -> np.ndarray:
@@ -260,7 +260,7 @@ def _camera_live_view(s: Surface, rng: np.random.Generator, x: np.ndarray, y: np
     c = mix(_shade(ground, n), _shade(sky, n), smoothstep(horizon - 0.08, horizon + 0.08, y))
     q = np.stack([x, y, np.zeros(n)], axis=1)
     blobs = noise3d(rng, q, 0.25, octaves=2, rotate=False, order=1)
-    c = _value_jitter(c, 0.25 * blobs)
+    c = value_jitter(c, 0.25 * blobs)
     # Focus brackets in the centre and a status strip at the bottom.
     bx, by = np.abs(x - 0.5), np.abs(y - 0.5)
     bracket = ((np.abs(bx - 0.12) < 0.008) & (by < 0.12) & (by > 0.07)) | \

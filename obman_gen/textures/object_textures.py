@@ -72,7 +72,7 @@ def _label_painter(metallic_base=None) -> Painter:
         cv = product_label(rng, circ_mm, h_mm, px, metallic_base)
         col = cv.sample((s.uv[:, 0] % 1.0) * circ_mm, y - y0, wrap_x=True)
         # Paper/print has a little tooth; metallic print gets a faint brushing.
-        return M._value_jitter(col, 0.015 * M.noise3d(rng, s.P, M._fine_cell(s, 0.5), order=1))
+        return M.value_jitter(col, 0.015 * M.noise3d(rng, s.P, M.fine_cell(s, 0.5), order=1))
     return paint
 
 
@@ -169,7 +169,7 @@ def _style(category: str, hint: str, rng: np.random.Generator) -> dict[str, Pain
                 pitch = r.uniform(0.004, 0.008)
                 a = (np.floor(s.P[:, 0] / pitch) % 2) + (np.floor(s.P[:, 2] / pitch) % 2)
                 base = np.where(a[:, None] == 0, c2, np.where(a[:, None] == 2, c1, mix(c1, c2, 0.5)))
-                return M._value_jitter(base, 0.03 * M.noise3d(r, s.P, M._fine_cell(s, 0.4), order=1))
+                return M.value_jitter(base, 0.03 * M.noise3d(r, s.P, M.fine_cell(s, 0.4), order=1))
             P["lid"] = gingham
         else:
             lid = metal(rng, ["gold", "silver"]) if rng.random() < 0.4 else plastic_colour(rng)

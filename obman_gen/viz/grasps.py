@@ -3,12 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from grasp_planner.grasp_file import grasp_path, read_grasp_file
 from obman_gen.hand.model import HandModel
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.viz.sheets import grasps_sheet
-
-import numpy as np
 
 
 def write_grasps_sheet(model: HandModel, manifests_dir: Path, out_path: Path, max_objects: int = 16) -> Path:
@@ -32,3 +32,4 @@ def write_grasps_sheet(model: HandModel, manifests_dir: Path, out_path: Path, ma
                  for g in doc["grasps"]]
         items.append((f"{doc['object_cat']} {oid.split('/')[-1]}", lib.load(oid), hands))
     return grasps_sheet(items, model.faces, out_path)
+
