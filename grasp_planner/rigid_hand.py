@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from obman_gen.hand.lbs import rodrigues
+from obman_gen.geometry.kinematics import forward_kinematics, rodrigues
 from obman_gen.hand.model import HandModel
 from obman_gen.spatial import ball_pairs
 
@@ -88,17 +88,8 @@ class RigidHand:
             trans: (B,3) translation, MANO's convention (added after rotating about the wrist).
             local_rot: (B,15,3,3) rotation of joints 1..15 relative to their parent.
         """
-        B = global_rotvec.shape[0]
-        J = self.rest_joints
-        R = np.empty((B, N_PARTS, 3, 3))
-        P = np.empty((B, N_PARTS, 3))
-        R[:, 0] = rodrigues(global_rotvec)
-        P[:, 0] = J[0] + trans
-        for j in range(1, N_PARTS):
-            p = self.parents[j]
-            R[:, j] = R[:, p] @ local_rot[:, j - 1]
-            P[:, j] = P[:, p] + np.einsum("bij,j->bi", R[:, p], J[j] - J[p])
-        return R, P
+        local = np.concatenate([rodrigues(global_rotvec)[:, None], local_rot], axis=1)
+        return forward_kinematics(local, self.rest_joints, self.parents, root_pos=self.rest_joints[0] + trans)
 
     def pose_vertices(self, R: np.ndarray, P: np.ndarray, vertex_ids: np.ndarray | None = None) -> np.ndarray:
         """Posed vertices (B,N,3) of the rigid parts for transforms from :meth:`forward_kinematics`."""

@@ -1,4 +1,5 @@
-"""Forward kinematics and linear blend skinning of the body (batched numpy).
+"""Forward kinematics and linear blend skinning of the body (batched numpy), in the body's pose
+convention on top of the shared :mod:`obman_gen.geometry.kinematics`.
 
 Pose convention (SMPL's): ``body_pose`` (B,J,3) axis-angle rotation of every joint
 in its parent's frame, which at rest is aligned with the body frame (zeros = the
@@ -10,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..hand.lbs import rodrigues
+from ..geometry import kinematics
+from ..geometry.kinematics import rodrigues, to_homogeneous
 
 
 def _batch(x: np.ndarray | None, B: int, shape: tuple[int, ...]) -> np.ndarray:
@@ -29,25 +31,13 @@ def forward_kinematics(rest_joints: np.ndarray, parents: np.ndarray, body_pose: 
     body_pose = np.asarray(body_pose, dtype=np.float64)
     if body_pose.ndim == 2:
         body_pose = body_pose[None]
-    B, n_j = body_pose.shape[:2]
-    R = rodrigues(body_pose)
-    G = np.zeros((B, n_j, 4, 4))
-    for j in range(n_j):
-        local = np.zeros((B, 4, 4))
-        local[:, :3, :3] = R[:, j]
-        local[:, :3, 3] = rest_joints[j] - (rest_joints[parents[j]] if parents[j] >= 0 else 0.0)
-        local[:, 3, 3] = 1.0
-        G[:, j] = local if parents[j] < 0 else G[:, parents[j]] @ local
-    root = np.tile(np.eye(4), (B, 1, 1))
-    root[:, :3, :3] = rodrigues(_batch(root_rot, B, (3,)))
-    root[:, :3, 3] = _batch(root_trans, B, (3,))
-    return root[:, None] @ G
+    B = body_pose.shape[0]
+    rot, pos = kinematics.forward_kinematics(rodrigues(body_pose), rest_joints, parents)
+    # The root motion is applied to the posed body as a whole, after the chain.
+    R0 = rodrigues(_batch(root_rot, B, (3,)))[:, None]
+    return to_homogeneous(R0 @ rot, (R0 @ pos[..., None])[..., 0] + _batch(root_trans, B, (3,))[:, None])
 
 
 def skin(v_template: np.ndarray, weights: np.ndarray, rest_joints: np.ndarray, G: np.ndarray) -> np.ndarray:
-    """(B,V,3) skinned vertices for joint world transforms G (B,J,4,4)."""
-    A = G[:, :, :3, :].copy()
-    A[:, :, :, 3] -= np.einsum("bjcd,jd->bjc", G[:, :, :3, :3], rest_joints)
-    # Blend the (3,4) matrices per vertex, then apply: memory B*V*12.
-    T = np.einsum("vj,bjcd->bvcd", weights, A)
-    return np.einsum("bvcd,vd->bvc", T[..., :3], v_template) + T[..., 3]
+    """(B,V,3) skinned vertices for joint world transforms G (B,J,4,4) of :func:`forward_kinematics`."""
+    return kinematics.linear_blend_skinning(v_template, weights, rest_joints, G[:, :, :3, :3], G[:, :, :3, 3])

@@ -53,6 +53,7 @@ import scipy.sparse
 from scipy.spatial.transform import Rotation
 
 from ..errors import UserError
+from ..geometry.kinematics import forward_kinematics, to_homogeneous
 from ..hand.mano_pkl import chumpy_to_numpy, load_model_pickle
 from ..hand.schema import JOINT_NAMES as MANO_JOINT_NAMES
 from .skeleton import BODY_PART_LABELS
@@ -378,14 +379,8 @@ class SMPLHBody:
             pose[22:37] = np.asarray(left_hand_pose, float).reshape(15, 3)
         if right_hand_pose is not None:
             pose[37:52] = np.asarray(right_hand_pose, float).reshape(15, 3)
-        R = Rotation.from_rotvec(pose).as_matrix()
-        par = self.parents
-        G = np.zeros((N_SMPLH_JOINTS, 4, 4))
-        for j in range(N_SMPLH_JOINTS):
-            L = np.eye(4)
-            L[:3, :3] = R[j]
-            L[:3, 3] = J[j] - (J[par[j]] if par[j] >= 0 else 0.0)
-            G[j] = L if par[j] < 0 else G[par[j]] @ L
+        rot, pos = forward_kinematics(Rotation.from_rotvec(pose).as_matrix(), J, self.parents)
+        G = to_homogeneous(rot, pos)
         if transl is not None:
             G[:, :3, 3] += np.asarray(transl, float).ravel()
         return G

@@ -74,7 +74,8 @@ def derive_joint_axes(
 # Joint angles <-> MANO axis-angle. A finger joint's local rotation is composed from angles
 # about its rest axes (f, a, t) as R = R_f(flexion) @ R_a(abduction) @ R_t(twist): intrinsic
 # 'XYZ' Euler angles in the basis (f, a, t), flexion outermost (fixed to the parent bone).
-def _finger_axes(joint_axes: np.ndarray) -> np.ndarray:
+def finger_axes(joint_axes: np.ndarray) -> np.ndarray:
+    """(15,3,3) axes of the finger joints 1..15 from (16,3,3) (or (15,3,3), returned as is)."""
     joint_axes = np.asarray(joint_axes, dtype=np.float64)
     return joint_axes[1:] if joint_axes.shape[0] == _N_JOINTS else joint_axes
 
@@ -91,7 +92,7 @@ def pose_from_dofs(angles: np.ndarray, joint_axes: np.ndarray) -> np.ndarray:
     angles = np.asarray(angles, dtype=np.float64)
     single = angles.ndim == 2
     angles = angles.reshape(-1, _N_JOINTS - 1, 3)
-    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)  # (15,3,3): columns f, a, t
+    basis = np.swapaxes(finger_axes(joint_axes), 1, 2)  # (15,3,3): columns f, a, t
     local = Rotation.from_euler("XYZ", angles.reshape(-1, 3)).as_matrix().reshape(-1, _N_JOINTS - 1, 3, 3)
     R = basis[None] @ local @ np.swapaxes(basis, 1, 2)[None]
     out = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(-1, 3 * (_N_JOINTS - 1))
@@ -103,7 +104,7 @@ def dofs_from_pose(pose: np.ndarray, joint_axes: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=np.float64)
     single = pose.ndim == 1
     pose = pose.reshape(-1, _N_JOINTS - 1, 3)
-    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)
+    basis = np.swapaxes(finger_axes(joint_axes), 1, 2)
     R = Rotation.from_rotvec(pose.reshape(-1, 3)).as_matrix().reshape(-1, _N_JOINTS - 1, 3, 3)
     local = np.swapaxes(basis, 1, 2)[None] @ R @ basis[None]
     out = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_euler("XYZ").reshape(-1, _N_JOINTS - 1, 3)

@@ -1,4 +1,5 @@
-"""Batched numpy linear blend skinning in MANO's formulation (``bs_type='lrotmin'``).
+"""Batched numpy MANO forward pass (``bs_type='lrotmin'``): blend shapes, then the shared
+forward kinematics and linear blend skinning of :mod:`obman_gen.geometry.kinematics`.
 
 All arrays are float64 metres; rotations are axis-angle (radians) in the parent
 joint's frame, which in MANO is aligned with the template frame at rest.
@@ -7,21 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def rodrigues(rotvec: np.ndarray) -> np.ndarray:
-    """Axis-angle (..., 3) -> rotation matrices (..., 3, 3); exact at angle 0."""
-    rotvec = np.asarray(rotvec, dtype=np.float64)
-    theta = np.linalg.norm(rotvec, axis=-1, keepdims=True)
-    small = theta < 1e-12
-    axis = rotvec / np.where(small, 1.0, theta)
-    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
-    zeros = np.zeros_like(x)
-    K = np.stack([zeros, -z, y, z, zeros, -x, -y, x, zeros], axis=-1).reshape(rotvec.shape[:-1] + (3, 3))
-    s = np.sin(theta)[..., None]
-    c = np.cos(theta)[..., None]
-    eye = np.broadcast_to(np.eye(3), K.shape)
-    R = eye + s * K + (1.0 - c) * (K @ K)
-    return np.where(small[..., None], eye, R)
+from obman_gen.geometry.kinematics import forward_kinematics, linear_blend_skinning, rodrigues, to_homogeneous
 
 
 def lbs(
@@ -63,22 +50,9 @@ def lbs(
     pose_feature = (R[:, 1:] - np.eye(3)).reshape(B, -1)
     v_posed = v_shaped + (pose_feature @ posedirs.reshape(n_v * 3, -1).T).reshape(B, n_v, 3)
 
-    G = np.zeros((B, n_j, 4, 4))
-    G[:, :, 3, 3] = 1.0
-    for j in range(n_j):
-        p = parents[j]
-        if p < 0:
-            G[:, j, :3, :3] = R[:, j]
-            G[:, j, :3, 3] = J[:, j]
-        else:
-            G[:, j, :3, :3] = G[:, p, :3, :3] @ R[:, j]
-            G[:, j, :3, 3] = G[:, p, :3, 3] + (G[:, p, :3, :3] @ (J[:, j] - J[:, p])[..., None])[..., 0]
-    joints = G[:, :, :3, 3].copy()
-    # Remove the rest-pose joint location so transforms act on rest-frame vertices.
-    A = G[:, :, :3, :].copy()
-    A[..., 3] -= (G[:, :, :3, :3] @ J[..., None])[..., 0]
-    T = np.matmul(weights[None], A.reshape(B, n_j, 12)).reshape(B, n_v, 3, 4)
-    verts = (T[..., :3] @ v_posed[..., None])[..., 0] + T[..., 3]
+    rot, joints = forward_kinematics(R, J, parents)
+    verts = linear_blend_skinning(v_posed, weights, J, rot, joints)
+    G = to_homogeneous(rot, joints)
     if trans is not None:
         trans = np.asarray(trans, dtype=np.float64)[:, None, :]
         verts = verts + trans

@@ -1,9 +1,11 @@
-"""Differentiable MANO layer in torch, numerically matching :mod:`obman_gen.hand.lbs`."""
+"""Differentiable MANO layer in torch, numerically matching :mod:`obman_gen.hand.lbs` (the same
+forward kinematics and skinning, :mod:`obman_gen.geometry.kinematics`)."""
 from __future__ import annotations
 
 import torch
 from torch import nn
 
+from obman_gen.geometry.kinematics import forward_kinematics, linear_blend_skinning
 from obman_gen.hand.model import HandModel
 from obman_gen.hand.schema import keypoint_joint_index
 
@@ -76,16 +78,8 @@ class ManoLayer(nn.Module):
         pose_feature = (R[:, 1:] - eye).reshape(B, -1)
         v_posed = v_shaped + (pose_feature @ self.posedirs.reshape(n_v * 3, -1).T).reshape(B, n_v, 3)
 
-        rots, locs = [R[:, 0]], [J[:, 0]]
-        for j in range(1, n_j):
-            p = self.parents[j]
-            rots.append(rots[p] @ R[:, j])
-            locs.append(locs[p] + (rots[p] @ (J[:, j] - J[:, p])[..., None])[..., 0])
-        G_rot = torch.stack(rots, dim=1)  # (B,J,3,3)
-        joints = torch.stack(locs, dim=1)  # (B,J,3)
-        A_t = joints - (G_rot @ J[..., None])[..., 0]
-        T = torch.matmul(self.weights, torch.cat([G_rot.reshape(B, n_j, 9), A_t], dim=2))  # (B,V,12)
-        verts = (T[..., :9].reshape(B, n_v, 3, 3) @ v_posed[..., None])[..., 0] + T[..., 9:]
+        rot, joints = forward_kinematics(R, J, self.parents)
+        verts = linear_blend_skinning(v_posed, self.weights, J, rot, joints)
         if trans is not None:
             verts = verts + trans[:, None]
             joints = joints + trans[:, None]

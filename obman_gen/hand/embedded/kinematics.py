@@ -15,35 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import _finger_axes, dofs_from_pose, pose_from_dofs  # noqa: F401  (re-exported)
-from ..lbs import lbs
+from obman_gen.geometry.kinematics import forward_kinematics
+
+from ..kinematics import dofs_from_pose, finger_axes, pose_from_dofs  # noqa: F401  (re-exported)
 from ..schema import N_JOINTS, PARENTS
-
-
-def posed_points(J: np.ndarray, pose45: np.ndarray, points: np.ndarray, point_joint: np.ndarray,
-                 global_rot: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Forward kinematics of rigidly attached points, with the project's LBS.
-
-    Args:
-        J: (16,3) rest joints. pose45: (B,45) finger axis-angle.
-        points: (P,3) rest positions; point_joint: (P,) joint each point moves with.
-        global_rot: (B,3) root axis-angle, default zero.
-    Returns:
-        posed points (B,P,3) and posed joints (B,16,3).
-    """
-    pose45 = np.atleast_2d(np.asarray(pose45, dtype=np.float64))
-    B = len(pose45)
-    root = np.zeros((B, 3)) if global_rot is None else np.asarray(global_rot, dtype=np.float64)
-    verts = np.concatenate([J, points])
-    n = len(verts)
-    W = np.zeros((n, N_JOINTS))
-    W[np.arange(N_JOINTS), np.arange(N_JOINTS)] = 1.0
-    W[N_JOINTS + np.arange(len(points)), point_joint] = 1.0
-    reg = np.zeros((N_JOINTS, n))
-    reg[np.arange(N_JOINTS), np.arange(N_JOINTS)] = 1.0
-    v, joints, _ = lbs(verts, np.zeros((n, 3, 1)), np.zeros((n, 3, 9 * (N_JOINTS - 1))), reg, W, PARENTS,
-                       np.concatenate([root, pose45], axis=1), np.zeros((B, 1)))
-    return v[:, N_JOINTS:], joints
 
 
 def _euler_xyz(angles: np.ndarray) -> np.ndarray:
@@ -65,20 +40,22 @@ def _euler_xyz(angles: np.ndarray) -> np.ndarray:
 
 def fk_dofs(J: np.ndarray, joint_axes: np.ndarray, angles: np.ndarray, points: np.ndarray,
             point_joint: np.ndarray) -> np.ndarray:
-    """Posed points (B,P,3) for joint angles (B,15,3), root fixed; same result as
-    ``posed_points(J, pose_from_dofs(angles, joint_axes), ...)`` without axis-angle round trips.
+    """Posed points (B,P,3) for joint angles (B,15,3), root fixed at rest.
+
+    The points move rigidly with their joints, as the hand's skinning moves a vertex weighted
+    wholly to one joint when posed with ``pose_from_dofs(angles, joint_axes)``, without the
+    axis-angle round trip.
+
+    Args:
+        J: (16,3) rest joints (m). joint_axes: (16,3,3) rows f, a, t per joint, rest frame.
+        angles: (B,15,3) [flexion, abduction, twist] (rad) of joints 1..15.
+        points: (P,3) rest positions (m); point_joint: (P,) joint each point moves with.
     """
     angles = np.asarray(angles, dtype=np.float64).reshape(-1, N_JOINTS - 1, 3)
     B = len(angles)
-    basis = np.swapaxes(_finger_axes(joint_axes), 1, 2)
+    basis = np.swapaxes(finger_axes(joint_axes), 1, 2)
     local = basis[None] @ _euler_xyz(angles) @ np.swapaxes(basis, 1, 2)[None]  # (B,15,3,3)
-    Rg = np.empty((B, N_JOINTS, 3, 3))
-    tg = np.empty((B, N_JOINTS, 3))
-    Rg[:, 0] = np.eye(3)
-    tg[:, 0] = J[0]
-    for j in range(1, N_JOINTS):
-        p = PARENTS[j]
-        Rg[:, j] = Rg[:, p] @ local[:, j - 1]
-        tg[:, j] = tg[:, p] + np.einsum("bij,j->bi", Rg[:, p], J[j] - J[p])
+    root = np.broadcast_to(np.eye(3), (B, 1, 3, 3))
+    Rg, tg = forward_kinematics(np.concatenate([root, local], axis=1), J, PARENTS)
     rel = points - J[point_joint]
     return np.einsum("bpij,pj->bpi", Rg[:, point_joint], rel) + tg[:, point_joint]
