@@ -9,9 +9,10 @@ import numpy as np
 import trimesh
 
 from obman_gen.dataset.boxes import sample_boxes
-from obman_gen.dataset.contacts import contact_maps, signed_distance
+from obman_gen.dataset.contacts import contact_maps
 from obman_gen.dataset.keypoint_visibility import keypoint_visibility
 from obman_gen.dataset.verify import CONTACT_STRIDE
+from obman_gen.geometry.distance import signed_distance
 from obman_gen.hand import load_hand_model
 from obman_gen.seeding import derive_rng
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import torch
 from torch.utils.data import DataLoader
 
-from obman_gen.data import ObManDataset, collate_obman
-from obman_gen.data.fabricate import fabricate_dataset
+from obman_gen.loader import ObManDataset, collate_obman
+from obman_gen.dataset.fabricate import fabricate_dataset
 
 CONFIGS = {  # name -> ObManDataset options (mode 'all' throughout)
     "full (EXR depth, segm, masks, 600 obj pts)": {},

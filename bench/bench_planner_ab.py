@@ -35,8 +35,8 @@ root = Path(tempfile.mkdtemp(prefix="ab_"))
 man = root / "manifests"
 build_object_manifest(out_dir=man, mesh_dir=root / "meshes", base_seed=0, per_category=1, categories=cats,
                       split_fractions=(1.0, 0.0, 0.0), verbose=False)
-import grasp_planner.run as grun
-grun._init_worker("right", None, str(man / "objects.jsonl"))  # hand loaded (or built) outside the timing
+from obman_gen.hand import load_hand_model
+load_hand_model("right")  # hand loaded (or built) outside the timing
 params = planner_params(load_config(None))
 r0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
 plan_manifest(man / "objects.jsonl", man / "grasps", base_seed=0, jobs=1, params=params)

@@ -80,15 +80,15 @@ def measure(n_samples: int = 20, size: int = 256, bodies=(False, True), manifest
 
 def measure_rss(n: int = 200, manifests: str | os.PathLike | None = None, root=None) -> dict:
     """RSS of this process while one SampleRenderer renders ``n`` samples (MB, every 20 samples)."""
-    from render.plan import load_or_create_plan
+    from obman_gen.dataset.card import load_or_create_plan
     from render.sample import SampleRenderer
-    from render.shard import _prepare_dataset_dir
+    from render.shard import prepare_dataset_dir
 
     with tempfile.TemporaryDirectory(prefix="bench_render_rss_") as tmp:
         root = Path(root or tmp)
         man = Path(manifests) if manifests else plan_reduced(root)
         c = render_config(man, root / "ds_rss", n)
-        _prepare_dataset_dir(c, root / "ds_rss", load_or_create_plan(c))
+        prepare_dataset_dir(c, root / "ds_rss", load_or_create_plan(c))
         r = SampleRenderer(c, "train")
         marks = []
         t0 = time.perf_counter()

@@ -25,13 +25,13 @@ from bench_render import plan_reduced, render_config  # noqa: E402
 
 
 def run_backend(man: Path, root: Path, device: str, n: int) -> dict:
-    from render.plan import load_or_create_plan
+    from obman_gen.dataset.card import load_or_create_plan
     from render.sample import SampleRenderer
-    from render.shard import _prepare_dataset_dir
+    from render.shard import prepare_dataset_dir
 
     out = root / f"ds_{device}"
     cfg = render_config(man, out, n + 1, 256, True, [f"render.device={device}"])
-    _prepare_dataset_dir(cfg, out, load_or_create_plan(cfg))
+    prepare_dataset_dir(cfg, out, load_or_create_plan(cfg))
     r = SampleRenderer(cfg, "train")
     try:
         r.render_index(0)  # warm-up: kernels, BVH, textures

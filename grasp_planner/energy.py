@@ -118,10 +118,10 @@ def contact_energy_terms(hand: RigidHand, field: ObjectField, R: np.ndarray, P: 
 
 
 def contact_energy(hand: RigidHand, field: ObjectField, R: np.ndarray, P: np.ndarray,
-                   params: EnergyParams, with_quality: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                   params: EnergyParams) -> tuple[np.ndarray, np.ndarray]:
     """(B,) energies and (B,) number of close virtual contacts for posed hands (R,P)."""
     t = contact_energy_terms(hand, field, R, P, params)
-    if with_quality and len(t.quality.rows):
+    if len(t.quality.rows):
         t.contact[t.quality.rows] -= t.quality.bonus(t.quality.rows)
     return t.contact, t.n_close
 

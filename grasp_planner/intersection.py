@@ -12,7 +12,7 @@ answer); a rotation changes the sampling, as in any voxel metric. Only the
 centres inside the overlap of the two bounding boxes are ray-tested -- the
 others cannot be in both meshes -- so the result equals the full-grid count.
 
-The inside tests are the ray-parity vote of :func:`grasp_planner.penetration.mesh_contains`.
+The inside tests are the ray-parity vote of :func:`obman_gen.geometry.distance.inside`.
 The hand mesh must be closed: MANO's is open at the wrist, so its boundary
 loops are capped first with :func:`grasp_planner.penetration.close_holes`
 (a no-op on a closed mesh). Units: metres in, cubic metres out
@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from grasp_planner.penetration import _mesh_contains_trimesh, as_mesh_arrays, close_holes, make_trimesh
+from grasp_planner.penetration import as_mesh_arrays, close_holes
+from obman_gen.geometry.distance import inside
 
 __all__ = ["object_voxel_grid", "intersection_volume"]
 
@@ -41,7 +42,7 @@ def object_voxel_grid(obj_verts, obj_faces, pitch: float = 0.005) -> np.ndarray:
         raise ValueError(f"pitch must be positive, got {pitch}")
     axes = _grid_axes(ov.min(0), ov.max(0), float(pitch))
     pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    return pts[_mesh_contains_trimesh(make_trimesh(ov, of), pts)]
+    return pts[inside(pts, ov, of)]
 
 
 def intersection_volume(hand_verts, hand_faces, obj_verts, obj_faces, pitch: float = 0.005) -> float:
@@ -62,10 +63,10 @@ def intersection_volume(hand_verts, hand_faces, obj_verts, obj_faces, pitch: flo
     if any(len(a) == 0 for a in sub):
         return 0.0
     pts = np.stack(np.meshgrid(*sub, indexing="ij"), axis=-1).reshape(-1, 3)
-    in_obj = _mesh_contains_trimesh(make_trimesh(ov, of), pts)
+    in_obj = inside(pts, ov, of)
     pts = pts[in_obj]
     if len(pts) == 0:
         return 0.0
     cv, cf = close_holes(hv, hf)
-    in_hand = _mesh_contains_trimesh(make_trimesh(cv, cf), pts)
+    in_hand = inside(pts, cv, cf)
     return float(np.count_nonzero(in_hand)) * pitch**3

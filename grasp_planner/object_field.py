@@ -5,7 +5,8 @@ points away from the surface; points within a few grid cells of it are refined
 against dense surface samples (with face normals) in a KD-tree, taking the offset
 along the nearest sample's normal (point-to-plane). That is exact on flat patches
 and within r²/2R of the truth on curved ones (r = sample spacing, R = curvature
-radius). Sign convention: positive outside, negative inside (metres).
+radius). Sign convention: the project's, negative inside, positive outside (metres), as
+:func:`obman_gen.geometry.distance.signed_distance` (the exact distance this approximates).
 
 The sign of a point beyond the near band comes from a ray-parity inside test on the
 mesh, not from the nearest sample's normal: beside a thin part (a plate, a blade) the
@@ -23,6 +24,7 @@ import trimesh
 from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
+from obman_gen.geometry.distance import inside_trimesh
 from obman_gen.seeding import derive_rng
 
 try:  # with the module, not at first use: threadpoolctl limits only the OpenMP runtimes already loaded
@@ -132,9 +134,7 @@ class ObjectField:
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: points (N,3) inside the closed mesh (deterministic 3-ray parity vote)."""
-        from grasp_planner.penetration import _mesh_contains_trimesh
-
-        return _mesh_contains_trimesh(self.mesh, np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        return inside_trimesh(np.asarray(points, dtype=np.float64).reshape(-1, 3), self.mesh)
 
     def _exact(self, p: np.ndarray) -> np.ndarray:
         dist, idx = self.nearest(p)
@@ -152,7 +152,7 @@ class ObjectField:
         return val, outside
 
     def signed_distance(self, points: np.ndarray, below: float | None = None) -> np.ndarray:
-        """(...,) signed distance (m, positive outside) for points (...,3).
+        """(...,) signed distance (m, negative inside) for points (...,3).
 
         Within three grid steps of the surface the value is the exact (sample) one, elsewhere
         the grid's. ``below``: the caller only compares the result with this threshold (m), so

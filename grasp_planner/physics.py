@@ -11,8 +11,9 @@ All lengths in metres (meshes as ``(V,3)`` float vertices and ``(F,3)`` int face
   by the object's centre of mass (``grasp_planner.simulation``).
 
 Helpers the grasp planner may reuse: :func:`mesh_contains` (ray-parity vote),
-:func:`surface_distance`, :func:`max_surface_distance`, :func:`signed_distance` (positive inside, like
-trimesh), :func:`close_holes` (cap MANO's wrist opening), :func:`object_voxel_grid`.
+:func:`surface_distance` (exact, unsigned), :func:`close_holes` (cap MANO's wrist opening),
+:func:`object_voxel_grid`. The signed distance is :func:`obman_gen.geometry.distance.signed_distance`
+(negative inside).
 The paper reports mm, cm^3 and mm: multiply by 1e3, 1e6, 1e3.
 """
 from __future__ import annotations
@@ -20,10 +21,8 @@ from __future__ import annotations
 from grasp_planner.intersection import intersection_volume, object_voxel_grid
 from grasp_planner.penetration import (
     close_holes,
-    max_surface_distance,
     mesh_contains,
     penetration_depth,
-    signed_distance,
     surface_distance,
 )
 from grasp_planner.simulation import DEFAULT_VHACD_PARAMS, simulation_displacement, vhacd_decomposition
@@ -34,8 +33,6 @@ __all__ = [
     "simulation_displacement",
     "mesh_contains",
     "surface_distance",
-    "max_surface_distance",
-    "signed_distance",
     "close_holes",
     "object_voxel_grid",
     "vhacd_decomposition",

@@ -1,4 +1,5 @@
-"""Plan grasps for every object of a manifest: process pool, progress, resume, skip records."""
+"""Plan grasps for every object of a manifest: worker processes (:mod:`obman_gen.executor`), progress,
+resume, skip records."""
 from __future__ import annotations
 
 import json
@@ -6,7 +7,6 @@ import logging
 import os
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,7 @@ from grasp_planner.grasp_file import GraspFileError, check_compatible, grasp_pat
 from grasp_planner.object_mesh import check_size, clean_for_planning, hand_span, no_grasp_reason
 from grasp_planner.planner import GraspCandidate, PlannerParams, plan_object
 from obman_gen.atomic import write_text
+from obman_gen.executor import Event, Executor, Task
 from obman_gen.hand.model import HandModel, load_hand_model
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.seeding import derive_rng, derive_seed
@@ -48,13 +49,14 @@ class GraspRunSummary:
                 f"{per:.1f} s/object ({self.seconds:.0f} s wall)")
 
 
-def failure_record(object_id: str, exc: BaseException, with_traceback: bool = True) -> dict[str, Any]:
+def failure_record(object_id: str, exc: BaseException, tb: str | None = None) -> dict[str, Any]:
     """One ``failed.jsonl`` row: the object, the exception (``error``), the reason a user reads
-    (``reason``: the message alone, e.g. "too large: ...") and a short traceback."""
-    row = {"object_id": object_id, "error": f"{type(exc).__name__}: {exc}", "reason": str(exc) or type(exc).__name__}
-    if with_traceback:
-        row["traceback"] = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=3))
-    return row
+    (``reason``: the message alone, e.g. "too large: ...") and a short traceback (``tb``, where the
+    exception came from another process: pickling drops its own)."""
+    if tb is None:
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=3))
+    return {"object_id": object_id, "error": f"{type(exc).__name__}: {exc}", "reason": str(exc) or type(exc).__name__,
+            "traceback": tb}
 
 
 def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, Any]:
@@ -83,57 +85,63 @@ def grasp_record(c: GraspCandidate, model: HandModel, seed: int) -> dict[str, An
     }
 
 
-# Worker-process state: the hand and library are loaded once per process.
-_WORKER: dict[str, Any] = {}
+def is_done(path: str | os.PathLike, model: HandModel, mesh_sha: str) -> bool:
+    """Whether ``path`` holds a finished grasp file planned for this hand and this mesh (a resumed
+    run skips its object)."""
+    try:
+        check_compatible(read_grasp_file(path), model, mesh_sha, Path(path))
+        return True
+    except GraspFileError:
+        return False
 
 
-def _init_worker(side: str, mano_dir: str | None, manifest: str) -> None:
-    _WORKER["model"] = load_hand_model(side, mano_dir=mano_dir)
-    _WORKER["lib"] = ObjectLibrary(manifest)
+class GraspWorker:
+    """What planning needs in one process, loaded once (the hand, the object library): a worker
+    of ``grasps --jobs`` or ``launch grasps`` plans many objects with it."""
 
+    def __init__(self, side: str, mano_dir: str | None, manifest: str | os.PathLike):
+        self.model: HandModel = load_hand_model(side, mano_dir=mano_dir)
+        self.lib = ObjectLibrary(manifest)
 
-def _plan_one(object_id: str, base_seed: int, out_path: str, params: PlannerParams) -> dict[str, Any]:
-    model: HandModel = _WORKER["model"]
-    lib: ObjectLibrary = _WORKER["lib"]
-    rec = lib.record(object_id)
-    seed = derive_seed(base_seed, "grasps", object_id)
-    t0 = time.perf_counter()
-    mesh = lib.load(object_id)
-    if not mesh.is_watertight:
-        raise ValueError(f"{lib.mesh_path(object_id)}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
-    mesh, notes = clean_for_planning(mesh)
-    span = hand_span(model)
-    check_size(mesh, span if params.max_object_width is None else params.max_object_width,
-               configured=params.max_object_width is not None)
-    # One core per object: a BLAS thread pool only burns the other cores here (its matrices are
-    # 3x3 to 6-D): 14.8 CPU-s against 8.8 on a bottle, the same wall time.
-    with threadpool_limits(limits=1):
-        kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
-    stats["mesh_cleaning"] = notes
-    if not kept:
-        stats["no_grasp_reason"] = no_grasp_reason(mesh, span, stats)
-    doc = {
-        "object_id": object_id, "object_cat": rec["category"], "object_scale": rec["scale"],
-        "object_mesh": {"path": rec["mesh"], "sha256": rec["mesh_sha256"]},
-        "hand": hand_record(model), "base_seed": base_seed, "seed": seed,
-        "planner": _params_dict(params), "stats": stats,
-        "grasps": [grasp_record(c, model, seed) for c in kept],
-    }
-    write_grasp_file(out_path, doc)
-    return {"object_id": object_id, "kept": len(kept), "eps_pos": sum(c.epsilon > 0 for c in kept),
-            "seconds": time.perf_counter() - t0}
+    def is_done(self, object_id: str, path: str | os.PathLike) -> bool:
+        """Whether ``path`` holds a finished grasp file of ``object_id`` for this hand and its mesh."""
+        return is_done(path, self.model, self.lib.record(object_id)["mesh_sha256"])
+
+    def plan_one(self, object_id: str, base_seed: int, out_path: str, params: PlannerParams) -> dict[str, Any]:
+        """Plan ``object_id`` and write its grasp file to ``out_path``; returns the object's counts.
+        Raises on a mesh that cannot be planned (not watertight, too large, unreadable)."""
+        model, lib = self.model, self.lib
+        rec = lib.record(object_id)
+        seed = derive_seed(base_seed, "grasps", object_id)
+        t0 = time.perf_counter()
+        mesh = lib.load(object_id)
+        if not mesh.is_watertight:
+            raise ValueError(f"{lib.mesh_path(object_id)}: mesh is not watertight; rebuild the manifest with `obman-gen assets`")
+        mesh, notes = clean_for_planning(mesh)
+        span = hand_span(model)
+        check_size(mesh, span if params.max_object_width is None else params.max_object_width,
+                   configured=params.max_object_width is not None)
+        # One core per object: a BLAS thread pool only burns the other cores here (its matrices are
+        # 3x3 to 6-D): 14.8 CPU-s against 8.8 on a bottle, the same wall time.
+        with threadpool_limits(limits=1):
+            kept, stats = plan_object(model, mesh, derive_rng(base_seed, "grasps", object_id), params)
+        stats["mesh_cleaning"] = notes
+        if not kept:
+            stats["no_grasp_reason"] = no_grasp_reason(mesh, span, stats)
+        doc = {
+            "object_id": object_id, "object_cat": rec["category"], "object_scale": rec["scale"],
+            "object_mesh": {"path": rec["mesh"], "sha256": rec["mesh_sha256"]},
+            "hand": hand_record(model), "base_seed": base_seed, "seed": seed,
+            "planner": _params_dict(params), "stats": stats,
+            "grasps": [grasp_record(c, model, seed) for c in kept],
+        }
+        write_grasp_file(out_path, doc)
+        return {"object_id": object_id, "kept": len(kept), "eps_pos": sum(c.epsilon > 0 for c in kept),
+                "seconds": time.perf_counter() - t0}
 
 
 def _params_dict(params: PlannerParams) -> dict[str, Any]:
     return json.loads(json.dumps(asdict(params), default=str))
-
-
-def _is_done(path: Path, model: HandModel, mesh_sha: str) -> bool:
-    try:
-        check_compatible(read_grasp_file(path), model, mesh_sha, path)
-        return True
-    except GraspFileError:
-        return False
 
 
 def count_kept(grasps_dir: str | os.PathLike, ids: list[str], without: list | None = None) -> tuple[int, int, int]:
@@ -162,14 +170,16 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
                   jobs: int = 1, params: PlannerParams | None = None, force: bool = False) -> GraspRunSummary:
     """Plan every selected object; objects with a finished, compatible grasp file are skipped.
 
-    A failing object is recorded in ``<grasps_dir>/failed.jsonl`` with its error and the run goes on.
+    ``jobs`` > 1 plans in that many worker processes; a worker that dies (OOM, a crash in the
+    physics) costs its object one more attempt. A failing object is recorded in
+    ``<grasps_dir>/failed.jsonl`` with its error and the run goes on.
     """
     params = params or PlannerParams()
     grasps_dir = Path(grasps_dir)
     if params.vhacd_cache_dir is None:
         params.vhacd_cache_dir = str(grasps_dir / ".vhacd_cache")
-    lib = ObjectLibrary(manifest)
-    model = load_hand_model(side, mano_dir=mano_dir)
+    worker = GraspWorker(side, mano_dir, manifest)
+    lib = worker.lib
     if ids:
         for oid in ids:
             lib.record(oid)  # an unknown id: one clear error naming the manifest
@@ -179,31 +189,25 @@ def plan_manifest(manifest: str | os.PathLike, grasps_dir: str | os.PathLike, ba
     t0 = time.perf_counter()
     todo, resumed = [], 0
     for oid in todo_ids:
-        path = grasp_path(grasps_dir, oid)
-        if not force and _is_done(path, model, lib.record(oid)["mesh_sha256"]):
+        if not force and worker.is_done(oid, grasp_path(grasps_dir, oid)):
             resumed += 1
         else:
             todo.append(oid)
-    results, failures = [], []
-    init = (side, mano_dir, str(manifest))
-    bar = tqdm(total=len(todo), desc="grasps", unit="obj", disable=None)
-    if jobs <= 1:
-        _init_worker(*init)
-        for oid in todo:
-            try:
-                results.append(_plan_one(oid, base_seed, str(grasp_path(grasps_dir, oid)), params))
-            except Exception as exc:  # a broken object is recorded, the run goes on
-                failures.append(failure_record(oid, exc))
-            bar.update(1)
+    # Planning is seeded: an object that raised would raise again, so only a lost worker is retried.
+    if jobs <= 1:  # here, with this process's hand and library
+        ex = Executor(GraspWorker.plan_one, setup=lambda: worker, in_process=True, permanent=(Exception,))
     else:
-        with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker, initargs=init) as pool:
-            futs = {pool.submit(_plan_one, oid, base_seed, str(grasp_path(grasps_dir, oid)), params): oid for oid in todo}
-            for fut in as_completed(futs):
-                try:
-                    results.append(fut.result())
-                except Exception as exc:
-                    failures.append(failure_record(futs[fut], exc, with_traceback=False))
-                bar.update(1)
+        ex = Executor(GraspWorker.plan_one, setup=GraspWorker, setup_args=(side, mano_dir, str(manifest)), jobs=jobs,
+                      retries=1, permanent=(Exception,))
+    bar = tqdm(total=len(todo), desc="grasps", unit="obj", disable=None)
+
+    def on_event(ev: Event) -> None:
+        if ev.kind == "done":
+            bar.update(1)
+
+    done = ex.run([Task(oid, (oid, base_seed, str(grasp_path(grasps_dir, oid)), params)) for oid in todo], on_event)
+    results = [r.value for r in done.values() if r.ok]
+    failures = [failure_record(oid, r.exception, r.traceback) for oid, r in done.items() if not r.ok]
     bar.close()
     for f in failures[:10]:
         log.warning(f"grasps: {f['object_id']} failed: {f['error']}")

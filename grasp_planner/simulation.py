@@ -63,7 +63,7 @@ from scipy.spatial.transform import Rotation
 
 from grasp_planner.penetration import as_mesh_arrays, make_trimesh
 from obman_gen.atomic import atomic_path
-from obman_gen.objects.mesh_io import obj_text
+from obman_gen.geometry.obj_io import obj_text
 
 __all__ = ["simulation_displacement", "vhacd_decomposition", "DEFAULT_VHACD_PARAMS"]
 

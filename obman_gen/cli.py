@@ -206,7 +206,8 @@ def cmd_contact_zones(cfg: Config, args: argparse.Namespace) -> int:
 def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
     require("render")
     from render.inputs import check_render_inputs
-    from render.plan import load_or_create_plan, plan_from_config, shards_of
+    from obman_gen.dataset.card import load_or_create_plan
+    from obman_gen.dataset.plan import plan_from_config, shards_of
     from render.shard import record_path, render_shard
 
     if not args.plan:  # inputs checked before the plan, the dataset card or any sample is written

@@ -290,7 +290,7 @@ def _merge(base: dict[str, Any], data: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _apply(obj: Config, data: dict[str, Any], source: str) -> None:
+def apply_overrides(obj: Config, data: dict[str, Any], source: str) -> None:
     """Set the values of ``data`` (nested dict) on ``obj`` in place, validating the whole result
     (workers rebuild the driver's configuration this way)."""
     new = _validated([(source, data)], base=obj.to_dict())

@@ -13,13 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# Segmentation labels (SMPL+H part ids as ObMan used them).
-LABEL_BACKGROUND = 0
-LABEL_LEFT_HAND = 21
-LABEL_RIGHT_HAND = 22
-LABEL_LEFT_FINGERS = 23
-LABEL_RIGHT_FINGERS = 24
-LABEL_OBJECT = 100
+from obman_gen.dataset.layout import LABEL_OBJECT
+
 
 # Roles decide which view hides a mesh: HO shows all, H hides "object", O hides "hand" and "body".
 ROLES = ("hand", "object", "body")

@@ -5,9 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from obman_gen.scene import LABEL_LEFT_FINGERS, LABEL_LEFT_HAND, LABEL_OBJECT, LABEL_RIGHT_FINGERS, LABEL_RIGHT_HAND
-
-HAND_LABELS = (LABEL_RIGHT_HAND, LABEL_RIGHT_FINGERS, LABEL_LEFT_HAND, LABEL_LEFT_FINGERS)
+from obman_gen.dataset.layout import HAND_LABELS, LABEL_OBJECT
 
 
 @dataclass

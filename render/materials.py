@@ -25,18 +25,6 @@ SUBSURFACE_SCALE_M = 0.004  # mean free path scale for skin-like subsurface (the
 SUBSURFACE_METHOD = "BURLEY"  # 3 views at 8 spp: random walk +0.5 CPU-s, Burley +0.15 CPU-s (measured)
 
 
-def texture_pixels(tex: np.ndarray) -> np.ndarray:
-    """(H,W,3|4) uint8 image, row 0 = top -> flat float32 RGBA in Blender's bottom-up order."""
-    tex = np.asarray(tex)
-    if tex.ndim == 2:
-        tex = np.repeat(tex[..., None], 3, axis=2)
-    h, w = tex.shape[:2]
-    px = np.ones((h, w, 4), dtype=np.float32)
-    scale = 1.0 / 255.0 if tex.dtype == np.uint8 else 1.0
-    px[..., :3] = tex[::-1, :, :3] * scale
-    return px.ravel()
-
-
 def texture_uint8(tex: np.ndarray) -> np.ndarray:
     """(H,W,3) uint8 RGB from an (H,W), (H,W,3|4) uint8 or float [0,1] image."""
     tex = np.asarray(tex)

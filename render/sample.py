@@ -327,29 +327,29 @@ class SampleRenderer:
                                       mesh.metadata.get("vt"), mesh.metadata.get("ft"), seed=self.cfg.seed)
         return rec, sample_id, class_id, obj_scale, obj_path
 
-    def _meta(self, s, context: tuple, depth_ranges: dict[str, float], extras: dict[str, Any]) -> dict[str, Any]:
-        """ObMan's meta keys of a sampled scene (obman_gen.dataset.meta.build_meta)."""
+    def _meta(self, s, context: tuple) -> dict[str, Any]:
+        """ObMan's geometric meta keys of a sampled scene (obman_gen.dataset.meta.build_meta), without
+        the depth ranges and the provenance, which :meth:`_write_files` adds after them."""
         a = s.annotations
         _, sample_id, class_id, obj_scale, obj_path = context
         return build_meta(
             model=self.model, camera=self.camera, verts=s.hand_verts, keypoints=s.hand_keypoints,
             hand_pose=a["hand_pose_cam"], hand_trans=a["hand_trans_cam"], obj_to_cam=s.obj_transform,
             obj_scale=obj_scale, class_id=class_id, sample_id=sample_id,
-            obj_path=str(obj_path.relative_to(self.out)), depth_ranges=depth_ranges, grasp=a["grasp"],
-            extras=extras)
+            obj_path=str(obj_path.relative_to(self.out)), depth_ranges={}, grasp=a["grasp"], extras={})
 
     def _annotate(self, views: dict, vis, s, scene_id: int, view: int,
-                  view_attempt: int | None) -> tuple[tuple, Future]:
-        """Start the added annotations of an accepted scene on a background thread: they need the
-        HO and O views only, so they are computed while Cycles renders H. Returns the object
-        context (:meth:`_object_context`) and the annotations' future."""
+                  view_attempt: int | None) -> tuple[tuple, dict, Future]:
+        """Build an accepted scene's meta and start its added annotations on a background thread:
+        they need the HO and O views only, so they are computed while Cycles renders H. Returns the
+        object context (:meth:`_object_context`), the meta and the annotations' future."""
         context = self._object_context(s)
-        meta = self._meta(s, context, {}, {})  # the geometry keys the annotations read
-        return context, self._background().submit(self._added_annotations, meta, context[4], views, scene_id,
-                                                  view, view_attempt, s.obj_transform)
+        meta = self._meta(s, context)
+        return context, meta, self._background().submit(self._added_annotations, meta, context[4], views,
+                                                        scene_id, view, view_attempt, s.obj_transform)
 
     def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
-               pending: tuple[tuple, Future]) -> None:
+               pending: tuple[tuple, dict, Future]) -> None:
         """Start writing an accepted sample on a background thread, once the previous one is
         written (its error, if any, stays its own: :class:`PendingSample`)."""
         if self._written is not None:
@@ -358,14 +358,15 @@ class SampleRenderer:
                                                   rejected, pending)
 
     def _write_files(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
-                     pending: tuple[tuple, Future]) -> None:
-        """Write an accepted sample: its files, ObMan's meta and the added annotations ``pending``
-        (from :meth:`_annotate`)."""
+                     pending: tuple[tuple, dict, Future]) -> None:
+        """Write an accepted sample: its files, its meta (from :meth:`_annotate`) completed with the
+        depth ranges, the provenance and the added annotations."""
         a = s.annotations
-        context, annotations = pending
+        context, geometry, annotations = pending
         rec = context[0]
         files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
-        meta = self._meta(s, context, ranges, extras={
+        # build_meta's key order: its own keys, the depth ranges, then the extras
+        meta = {**geometry, **{k: float(v) for k, v in ranges.items()}, **{
             "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
             "body_tex": None,
             "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
@@ -377,7 +378,7 @@ class SampleRenderer:
             "obj_pixels": vis.obj_pixels_o, "background_errors": a["bg_errors"],
             # the body's keys last: in SMPL+H mode `pose` / `trans` are SMPL+H's (as upstream)
             **a["body_meta"],
-        })
+        }}
         meta.update(annotations.result())
         write_sample(self.out, self.split, index, files, meta)
 

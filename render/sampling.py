@@ -24,12 +24,8 @@ from grasp_planner.grasp_file import GraspFileDamaged, GraspFileError, check_com
 from obman_gen.hand.model import HandModel
 from obman_gen.hand.schema import ROOT_KEYPOINT
 from obman_gen.objects.library import ObjectLibrary, ObjectMesh
+from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS
 from obman_gen.scene import (
-    LABEL_LEFT_FINGERS,
-    LABEL_LEFT_HAND,
-    LABEL_OBJECT,
-    LABEL_RIGHT_FINGERS,
-    LABEL_RIGHT_HAND,
     Camera,
     LightingSpec,
     MaterialSpec,
@@ -103,7 +99,7 @@ def hand_materials(rng: np.random.Generator, side: str, texture: np.ndarray | No
     """Palm and finger materials (same skin, distinct segmentation labels)."""
     tone = SKIN_TONES[rng.integers(len(SKIN_TONES))] * rng.uniform(0.92, 1.05, size=3)
     tone = tuple(np.clip(tone, 0, 1))
-    palm, fingers = (LABEL_RIGHT_HAND, LABEL_RIGHT_FINGERS) if side == "right" else (LABEL_LEFT_HAND, LABEL_LEFT_FINGERS)
+    palm, fingers = SIDE_HAND_LABELS[side]
     kw = dict(base_color=tone, texture=texture, roughness=0.55, subsurface=0.15)
     return [MaterialSpec("hand_palm", label=palm, **kw), MaterialSpec("hand_fingers", label=fingers, **kw)]
 

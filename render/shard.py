@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing as mp
-import os
+import sys
 import time
 import traceback
 from collections import Counter
@@ -25,12 +24,14 @@ from pathlib import Path
 from typing import Callable
 
 from obman_gen.atomic import write_json
-from obman_gen.config import Config
-from obman_gen.dataset.card import prepare_dataset
+from obman_gen.config import Config, apply_overrides
+from obman_gen.dataset.card import load_or_create_plan, prepare_dataset
 from obman_gen.errors import UserError
 from obman_gen.dataset.layout import sample_paths
+from obman_gen.executor import Event, Executor, SetupFailed, Task, WorkerDied
+from obman_gen.executor import report as report_progress
 from obman_gen.locks import LockBusy, file_lock
-from render.plan import Shard, load_or_create_plan, plan_hash, shards_of
+from obman_gen.dataset.plan import Shard, plan_hash, shards_of
 
 log = logging.getLogger(__name__)
 
@@ -84,8 +85,9 @@ class ShardSummary:
         return "; ".join([text, *self.record_errors])
 
 
-def _done(out: Path, split: str, i: int) -> bool:
-    return sample_paths(out, split, i)["meta"].is_file()
+def sample_done(out: str | Path, split: str, i: int) -> bool:
+    """Whether sample ``i`` of ``split`` is finished (its meta file marks it): a resumed run skips it."""
+    return sample_paths(Path(out), split, i)["meta"].is_file()
 
 
 def record_path(out: Path, shard: int) -> Path:
@@ -96,47 +98,35 @@ def lock_path(out: Path, shard: int) -> Path:
     return out / "shards" / f"shard_{shard:04d}.lock"
 
 
-def _worker(cfg_dict: dict, shard: dict, indices: list[int], queue, parent_pid: int | None = None) -> None:
-    """Child process: render ``indices`` of one shard, reporting each sample to the parent."""
-    import sys
-
-    from obman_gen.orphans import die_with_parent, exit_if_orphaned
-
-    if parent_pid is not None:
-        die_with_parent(parent_pid)
+def _worker_renderer(cfg_dict: dict, split: str):
+    """A render worker's setup: its :class:`render.sample.SampleRenderer` (closed when it retires)."""
     # A parent that imported bpy passes bpy's script folders on sys.path; they shadow the real module.
     sys.path[:] = [p for p in sys.path if "bpy" not in Path(p).parts]
-    try:
-        from render.sample import SampleRenderer
+    from render.sample import SampleRenderer
 
-        cfg = Config()
-        from obman_gen.config import _apply
-
-        _apply(cfg, cfg_dict, "worker")
-        renderer = SampleRenderer(cfg, shard["split"])
-        queue.put(("ready", -1, {"cpu_seconds": time.process_time()}))
-
-        def report(i: int, info: dict | None, exc: BaseException | None) -> None:
-            if exc is None:
-                queue.put(("ok", i, info))
-            else:  # one bad sample is reported, the worker goes on
-                tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
-                queue.put(("fail", i, f"{type(exc).__name__}: {exc}\n{tb}"))
-
-        # where prctl is missing: stop at the next sample
-        before = (lambda: exit_if_orphaned(parent_pid)) if parent_pid is not None else None
-        render_in_order(renderer, indices, report, before)
-        renderer.close()
-    except Exception as exc:
-        queue.put(("fatal", -1, f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=6)}"))
-    queue.put(("exit", -1, None))
+    cfg = Config()
+    apply_overrides(cfg, cfg_dict, "worker")
+    return SampleRenderer(cfg, split)
 
 
-def render_in_order(renderer, indices: list[int], report: Callable[[int, dict | None, BaseException | None], None],
-                    before: Callable[[], None] | None = None) -> None:
+def _render_batch(renderer, out: str, indices: list[int]) -> None:
+    """A render worker's task: the samples of ``indices`` not yet on disk (a retry after a dead
+    worker skips what it wrote), each reported to the driver as ``(index, info, error)``."""
+    def sent(i: int, info: dict | None, exc: BaseException | None) -> None:
+        if exc is None:
+            report_progress((i, info, None))
+        else:  # one bad sample is reported, the worker goes on
+            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__, limit=4))
+            report_progress((i, None, f"{type(exc).__name__}: {exc}\n{tb}"))
+
+    render_in_order(renderer, [i for i in indices if not sample_done(out, renderer.split, i)], sent)
+
+
+def render_in_order(renderer, indices: list[int],
+                    report: Callable[[int, dict | None, BaseException | None], None]) -> None:
     """Render ``indices`` in order with ``renderer`` (a :class:`render.sample.SampleRenderer`), each
     sample's files written while the next one renders; ``report(index, info, None)`` once a sample
-    is on disk, ``report(index, None, exc)`` when it failed. ``before()`` runs before each sample.
+    is on disk, ``report(index, None, exc)`` when it failed.
 
     ``info`` is ``render_index``'s plus the CPU seconds of this process (every thread, Cycles'
     included) and the wall seconds from this sample's start to the next one's (the wait for the
@@ -158,8 +148,6 @@ def render_in_order(renderer, indices: list[int], report: Callable[[int, dict | 
         report(p.index, info, None)
 
     for k, i in enumerate(indices):
-        if before is not None:
-            before()
         start = (time.process_time(), time.perf_counter())
         try:
             begun = renderer.begin_index(i, prefetch=indices[k + 1] if k + 1 < len(indices) else None)
@@ -204,16 +192,17 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
 
     shard_id = shard.shard
     try:
-        settings = _prepare_dataset_dir(cfg, out, plan)
+        settings = prepare_dataset_dir(cfg, out, plan)
     except OSError as exc:  # a full disk at the start, say: nothing is rendered; a rerun completes them
         raise ShardError(f"{out}: the dataset-level files (hand model, card, resolved config) could not be "
                          f"written ({exc}); free space and run again") from exc
-    todo = [i for i in shard.indices() if not _done(out, shard.split, i)]
+    todo = [i for i in shard.indices() if not sample_done(out, shard.split, i)]
     resumed = shard.stop - shard.start - len(todo)
     t0 = time.perf_counter()
     infos: dict[int, dict] = {}
     failed: dict[int, str] = {}
     starts: list[tuple[float, float]] = []  # (wall, CPU) seconds of each worker's start
+    unreported: list[int] = []  # rendered by this run, their timings lost with their worker
     bar = tqdm(total=len(todo), desc=f"shard {shard_id} ({shard.split})", unit="sample", disable=not progress or None)
     if in_process or renderer is not None:
         from render.sample import SampleRenderer
@@ -233,55 +222,53 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
         if own:
             renderer.close()
     else:
+        # One worker at a time, a fresh one every render.recycle_every samples (Blender leaks across
+        # scenes); a worker that dies costs its batch one more attempt, which resumes.
         chunk = cfg.render.recycle_every or len(todo) or 1
-        ctx = mp.get_context("spawn")
-        remaining = list(todo)
-        retried = False
-        while remaining:
-            batch, remaining = remaining[:chunk], remaining[chunk:]
-            queue = ctx.Queue()
-            proc = ctx.Process(target=_worker, args=(cfg.to_dict(), shard.__dict__, batch, queue, os.getpid()),
-                               daemon=True)
-            t_spawn = time.perf_counter()
-            proc.start()
-            seen: set[int] = set()
-            while True:
-                try:  # poll, so a worker that dies without a word (killed, segfault) is noticed quickly
-                    kind, i, payload = queue.get(timeout=5)
-                except Exception:
-                    if not proc.is_alive() and queue.empty():
-                        break
-                    continue
-                if kind == "exit":
-                    break
-                if kind == "ready":  # the worker's start: spawn, imports, SampleRenderer
-                    starts.append((time.perf_counter() - t_spawn, payload["cpu_seconds"]))
-                    continue
-                if kind == "fatal":
-                    proc.join()
-                    raise ShardError(f"shard {shard_id}: the render worker could not start: {payload}")
-                seen.add(i)
-                if kind == "ok":
-                    infos[i] = payload
+        batches = {k: todo[k:k + chunk] for k in range(0, len(todo), chunk)}
+        ex = Executor(_render_batch, setup=_worker_renderer, setup_args=(cfg.to_dict(), shard.split), jobs=1,
+                      recycle_after=1, retries=1, permanent=(Exception,))
+
+        def on_event(ev: Event) -> None:
+            if ev.kind == "ready":  # the worker's start: spawn, imports, SampleRenderer
+                starts.append((ev.payload["wall_s"], ev.payload["cpu_s"]))
+            elif ev.kind == "progress":
+                i, info, error = ev.payload
+                if info is not None:
+                    infos[i] = info
+                    failed.pop(i, None)
                 else:
-                    failed[i] = payload
-                bar.update(1)
-                if on_sample:
-                    on_sample(i, kind == "ok")
-            proc.join()
-            lost = [i for i in batch if i not in seen]
-            if lost:  # the worker died mid-batch: its unfinished samples go round again, once
-                if not retried:
-                    retried = True
-                    remaining = lost + remaining
-                else:
-                    for i in lost:
-                        failed[i] = f"worker exited with code {proc.exitcode}"
+                    failed[i] = error
+                if i not in seen:  # a retry's report of a sample already counted
+                    seen.add(i)
+                    bar.update(1)
+                    if on_sample:
+                        on_sample(i, info is not None)
+
+        seen: set[int] = set()
+        results = ex.run([Task(k, (str(out), batch)) for k, batch in batches.items()], on_event)
+        for k, res in results.items():
+            if isinstance(res.exception, SetupFailed):
+                cause = res.exception.__cause__
+                raise ShardError(f"shard {shard_id}: the render worker could not start: "
+                                 f"{type(cause).__name__}: {cause}\n{res.traceback}")
+            for i in batches[k]:
+                if i in infos or i in failed:
+                    continue
+                if sample_done(out, shard.split, i):  # written by a worker killed before it could say so
+                    unreported.append(i)
+                    bar.update(1)
+                    if on_sample:
+                        on_sample(i, True)
+                else:  # lost with its batch's last attempt
+                    failed[i] = (f"worker exited with code {res.exception.exitcode}"
+                                 if isinstance(res.exception, WorkerDied) else res.error or "never reported")
     bar.close()
     seconds = time.perf_counter() - t0
     render_s = sum(v.get("render_seconds", 0.0) for v in infos.values())
     warm = [v for v in infos.values() if not v.get("first_in_run")]
-    summary = ShardSummary(shard=shard_id, split=shard.split, samples=shard.stop - shard.start, rendered=len(infos),
+    summary = ShardSummary(shard=shard_id, split=shard.split, samples=shard.stop - shard.start,
+                           rendered=len(infos) + len(unreported),
                            resumed=resumed, rejected_attempts=sum(len(v.get("rejected", [])) for v in infos.values()),
                            failed=sorted(failed), seconds=seconds, render_seconds=render_s,
                            rejected_by=dict(Counter(x.get("by", "cycles") for v in infos.values()
@@ -307,7 +294,7 @@ def _render_locked(cfg: Config, plan: dict, shard: Shard, out: Path, progress: b
                     f"{failed[first].splitlines()[0]} ({where})")
     elif failed_path.is_file():
         failed_path.unlink()  # an earlier run's failures are resolved
-    if all(_done(out, shard.split, i) for i in shard.indices()):
+    if all(sample_done(out, shard.split, i) for i in shard.indices()):
         try:
             write_completion_record(out, shard, plan, summary, settings)
         except OSError as exc:
@@ -323,7 +310,7 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
                             settings: dict | None = None) -> Path:
     """Counts and checksums of every file of the shard's samples, and the settings they were
     rendered with (``verify`` checks both against the files and the dataset card)."""
-    from obman_gen.dataset.card import sha256_file
+    from obman_gen.checksums import sha256_file
     from obman_gen.dataset.writer import read_meta
 
     checksums, file_sums, reasons, by = {}, {}, Counter(), Counter()
@@ -355,7 +342,7 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
     return path
 
 
-def _prepare_dataset_dir(cfg: Config, out: Path, plan: dict) -> dict:
+def prepare_dataset_dir(cfg: Config, out: Path, plan: dict) -> dict:
     """Dataset-level files every shard agrees on: hand model, card, resolved config (see
     :mod:`obman_gen.dataset.card`); a shard whose settings disagree with the dataset stops here.
     Returns this run's dataset settings."""

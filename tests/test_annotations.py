@@ -8,14 +8,8 @@ import pytest
 import trimesh
 
 from obman_gen.dataset.boxes import mask_box, sample_boxes
-from obman_gen.dataset.contacts import (
-    CONTACT_THRESHOLD_M,
-    contact_maps,
-    point_triangle_distance,
-    signed_distance,
-    unsigned_distance,
-    winding_number,
-)
+from obman_gen.dataset.contacts import CONTACT_THRESHOLD_M, contact_maps
+from obman_gen.geometry.distance import point_triangle_distance, signed_distance, unsigned_distance, winding_number
 from obman_gen.dataset.keypoint_visibility import (
     OCCLUDED_BODY,
     OCCLUDED_OBJECT,
@@ -224,7 +218,7 @@ def test_moved_scene_keeps_world_geometry_and_reproducible_hand_pose(hand_model)
 def test_views_per_scene_must_divide_the_shard_and_single_view_plans_are_unchanged():
     from obman_gen.config import load_config
     from obman_gen.errors import UserError
-    from render.plan import make_plan, plan_from_config, plan_hash
+    from obman_gen.dataset.plan import make_plan, plan_from_config, plan_hash
 
     with pytest.raises((UserError, ValueError), match="views_per_scene"):
         load_config(None, ["render.views_per_scene=3", "render.shard_size=20"])

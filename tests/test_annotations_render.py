@@ -146,8 +146,8 @@ def test_contact_map_matches_the_planners_contacts(planned_objects, tmp_path, ha
 
 
 def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, tmp_path, hand_model):
-    from obman_gen.data.dataset import ObManDataset
-    from obman_gen.data.errors import ObManSampleError
+    from obman_gen.loader.dataset import ObManDataset
+    from obman_gen.loader.errors import ObManSampleError
 
     _, out = multiview
     ds = ObManDataset(out, fields=("contacts", "visibility", "boxes", "views"), n_obj_points=50)
@@ -156,7 +156,7 @@ def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, 
     assert item["scene_id"] == 0 and item["view_index"] == 1
     assert item["hand_obj_dist"].shape == (778,) and item["hand_contact"].dtype.is_floating_point is False
     assert item["obj_points_hand_dist"].shape == (50,)
-    from obman_gen.dataset.contacts import signed_distance
+    from obman_gen.geometry.distance import signed_distance
 
     # the distances returned are those of the object points returned beside them
     d = signed_distance(item["obj_points"].numpy(), item["verts3d"].numpy(), hand_model.faces)

@@ -1,7 +1,7 @@
 """``verify`` and the dataset-level files on damaged datasets: every bad file named, the run carried
 on; the card describes what was rendered; thresholds that hold at every resolution.
 
-Datasets are fabricated (``obman_gen.data.fabricate``: ObMan layout without Blender) under
+Datasets are fabricated (``obman_gen.dataset.fabricate``: ObMan layout without Blender) under
 dataset-level files written by the shard runner's own preparation step.
 """
 from __future__ import annotations
@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 from obman_gen.config import load_config
-from obman_gen.data.fabricate import fabricate_dataset
+from obman_gen.dataset.fabricate import fabricate_dataset
 from obman_gen.dataset.layout import sample_paths
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.dataset.writer import read_meta
-from render.plan import plan_from_config, shards_of
-from render.shard import _prepare_dataset_dir
+from obman_gen.dataset.plan import plan_from_config, shards_of
+from render.shard import prepare_dataset_dir
 
 
 def _cfg(out: Path, size: int = 64, n: int = 3, shard_size: int | None = None, extra: tuple[str, ...] = ()):
@@ -35,7 +35,7 @@ def _cfg(out: Path, size: int = 64, n: int = 3, shard_size: int | None = None, e
 def _dataset(tmp_path: Path, size: int = 64, n: int = 3, name: str = "ds", ids=None) -> Path:
     out = tmp_path / name
     cfg = _cfg(out, size, n)
-    _prepare_dataset_dir(cfg, out, plan_from_config(cfg))
+    prepare_dataset_dir(cfg, out, plan_from_config(cfg))
     fabricate_dataset(out, ids=range(n) if ids is None else ids, size=size)
     return out
 
@@ -208,9 +208,9 @@ def test_rerun_after_a_failed_start_describes_what_it_renders(tmp_path):
     """The first run (unusable thresholds) rendered nothing; the fixed rerun's card and config win."""
     out = tmp_path / "ds"
     bad = _cfg(out, extra=("render.min_hand_pixels=5000",))
-    _prepare_dataset_dir(bad, out, plan_from_config(bad))
+    prepare_dataset_dir(bad, out, plan_from_config(bad))
     good = _cfg(out)
-    _prepare_dataset_dir(good, out, plan_from_config(good))
+    prepare_dataset_dir(good, out, plan_from_config(good))
     fabricate_dataset(out, ids=range(3), size=64)  # what the fixed run renders
     rep = verify_dataset(out)
     assert rep.ok, rep.problems  # flagged "hand pixels < 5000" on every valid sample
@@ -224,7 +224,7 @@ def test_shard_with_other_settings_is_refused_before_rendering(tmp_path):
 
     out = tmp_path / "ds"
     cfg80 = _cfg(out, size=80, n=4, shard_size=2)
-    _prepare_dataset_dir(cfg80, out, plan_from_config(cfg80))
+    prepare_dataset_dir(cfg80, out, plan_from_config(cfg80))
     fabricate_dataset(out, ids=range(2), size=80)  # shard 0, rendered at 80 px
     card_before = (out / "dataset_card.json").read_bytes()
     cfg96 = _cfg(out, size=96, n=4, shard_size=2)
@@ -241,7 +241,7 @@ def test_next_run_restores_damaged_dataset_files(tmp_path):
     victim = sorted(files)[-1]
     victim.write_bytes(files[victim][:1000])
     cfg = _cfg(out)
-    _prepare_dataset_dir(cfg, out, plan_from_config(cfg))  # skipped the export: the folder existed
+    prepare_dataset_dir(cfg, out, plan_from_config(cfg))  # skipped the export: the folder existed
     assert victim.read_bytes() == files[victim]
     rep = verify_dataset(out)
     assert rep.ok, rep.problems

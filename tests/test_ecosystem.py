@@ -17,8 +17,8 @@ from torch.utils.data import DataLoader
 
 import obman_gen
 from obman_gen.cli import main
-from obman_gen.data import ObManDataset
-from obman_gen.data.fabricate import box_mesh, fabricate_dataset
+from obman_gen.loader import ObManDataset
+from obman_gen.dataset.fabricate import box_mesh, fabricate_dataset
 from obman_gen.dataset.writer import write_object_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,7 +60,7 @@ def test_base_install_loads_a_dataset_and_verifies_it(ds):
     """With the generators' packages hidden: the Dataset loads, batches meshes, verify runs (--json)."""
     code = """
 import json, sys
-from obman_gen.data import ObManDataset
+from obman_gen.loader import ObManDataset
 ds = ObManDataset(sys.argv[1], "train", return_obj_mesh=True)
 batch = next(iter(ds.loader(batch_size=3)))
 from obman_gen.cli import main
@@ -123,7 +123,7 @@ from obman_gen.backgrounds.sources import EmbeddedPhotos
 from obman_gen.dataset.writer import write_object_model
 from obman_gen.hand import load_hand_model
 from obman_gen.objects.library import read_obj
-from obman_gen.objects.mesh_io import write_obj
+from obman_gen.geometry.obj_io import write_obj
 load_hand_model("right"); embedded_body()
 photos = EmbeddedPhotos()
 v = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]], float)

@@ -17,7 +17,7 @@ import pytest
 
 from obman_gen.config import load_config
 from obman_gen.dataset.verify import verify_dataset
-from render.plan import plan_from_config
+from obman_gen.dataset.plan import plan_from_config
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
@@ -122,11 +122,11 @@ def test_disk_full_at_the_start_then_a_rerun_completes_the_dataset_files(planned
 
 
 def test_disk_full_mid_render_is_reported_in_the_summary(planned, small_disk, caplog):
-    from render.shard import _prepare_dataset_dir, render_shard
+    from render.shard import prepare_dataset_dir, render_shard
 
     out = small_disk.path / "ds"
     cfg = _cfg(planned, out, n=2)
-    _prepare_dataset_dir(cfg, out, plan_from_config(cfg))
+    prepare_dataset_dir(cfg, out, plan_from_config(cfg))
     small_disk.set_free(0)
     s = render_shard(cfg, 0, progress=False, in_process=True)  # raised: the failure record could not be written
     text = caplog.text + str(s)

@@ -1,4 +1,4 @@
-"""The dataset loader (obman_gen.data) on fabricated ObMan-layout datasets: ours (written by
+"""The dataset loader (obman_gen.loader) on fabricated ObMan-layout datasets: ours (written by
 obman_gen's writer, all extras) and the original generator's way (Python 2 pickles, no EXR)."""
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from obman_gen.data import ObManDataset, ObManSampleError, collate_obman
-from obman_gen.data.fabricate import box_mesh, fabricate_dataset
-from obman_gen.data.io import read_exr_channel
+from obman_gen.loader import ObManDataset, ObManSampleError, collate_obman
+from obman_gen.dataset.fabricate import box_mesh, fabricate_dataset
+from obman_gen.loader.io import read_exr_channel
 
 TRAIN_IDS = [0, 1, 2, 4, 5]  # a gap at 3, as the original generator left after rejections
 ORIGINAL = (1, 5)
@@ -203,7 +203,7 @@ def test_objects_from_shapenet_root(shapenet_dataset):
 # ---------------------------------------------------------------------------- crops
 def test_warp_follows_the_edge_pixel_convention():
     """A source pixel (i, j) covers [i, i+1) × [j, j+1); after a crop it must cover M·that square."""
-    from obman_gen.data import transforms as T
+    from obman_gen.loader import transforms as T
 
     src = np.zeros((32, 32), np.float32)
     src[11, 7] = 1.0  # row 11, column 7: centre (7.5, 11.5)
@@ -362,3 +362,12 @@ def test_corrupt_meta_names_file(dataset_root, tmp_path):
     lazy[0]
     with pytest.raises(ObManSampleError, match="00000004"):
         lazy[TRAIN_IDS.index(4)]
+
+
+def test_the_readmes_earlier_import_still_works():
+    """``from obman_gen.data import ObManDataset`` (the README's name before ``obman_gen.loader``)."""
+    import obman_gen.data
+    import obman_gen.loader
+
+    for name in obman_gen.loader.__all__:
+        assert getattr(obman_gen.data, name) is getattr(obman_gen.loader, name)

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import pickle
 import sys
-import types
 
 import numpy as np
 import pytest
@@ -16,37 +15,9 @@ from obman_gen.hand.mirror import mirror_model, mirror_pose
 from obman_gen.hand.model import model_from_dict
 from obman_gen.hand.schema import KEYPOINT_NAMES, MANO_TIP_IDS_MANOPTH
 
-V = 778
-PARENTS = [-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14]
-
-
-def _fake_model(seed: int = 0) -> dict:
-    rng = np.random.default_rng(seed)
-    J = np.zeros((16, 3))
-    for i in range(1, 16):
-        J[i] = J[PARENTS[i]] + rng.normal(scale=0.02, size=3) + [-0.02, 0, 0]
-    v = J[rng.integers(0, 16, V)] + rng.normal(scale=0.01, size=(V, 3))
-    w = rng.random((V, 16)) ** 4
-    w /= w.sum(1, keepdims=True)
-    reg = rng.random((16, V)) * (rng.random((16, V)) < 0.05)
-    reg[np.arange(16), np.arange(16)] += 1.0
-    reg /= reg.sum(1, keepdims=True)
-    comps = np.linalg.qr(rng.normal(size=(45, 45)))[0].T
-    return {
-        "v_template": v,
-        "shapedirs": rng.normal(scale=0.002, size=(V, 3, 10)),
-        "posedirs": rng.normal(scale=0.001, size=(V, 3, 135)),
-        "J_regressor": scipy.sparse.csc_matrix(reg),
-        "weights": w,
-        "kintree_table": np.array([[4294967295] + PARENTS[1:], list(range(16))], dtype=np.uint32),
-        "f": rng.integers(0, V, (1538, 3)).astype(np.uint32),
-        "hands_components": comps,
-        "hands_mean": rng.normal(scale=0.2, size=45),
-        "hands_coeffs": rng.normal(size=(20, 45)),
-        "J": reg @ v,
-        "bs_style": "lbs",
-        "bs_type": "lrotmin",
-    }
+from fakes import MANO_PARENTS as PARENTS  # noqa: E402,F401
+from fakes import MANO_V as V  # noqa: E402,F401
+from fakes import fake_mano_model as _fake_model  # noqa: E402
 
 
 @pytest.fixture(scope="module")

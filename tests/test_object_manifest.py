@@ -18,7 +18,7 @@ from obman_gen.objects.library import ManifestNotFoundError, ObjectLibrary, read
 from obman_gen.objects.manifest import RECORD_FIELDS, assign_split, build_object_manifest
 
 try:
-    from test_shapenet import BOTTLE, make_shapenet_tree
+    from shapenet_tree import BOTTLE, make_shapenet_tree
 except ImportError:  # pytest --import-mode=importlib
     from tests.test_shapenet import BOTTLE, make_shapenet_tree
 

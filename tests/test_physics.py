@@ -24,7 +24,6 @@ from grasp_planner.physics import (
     intersection_volume,
     mesh_contains,
     penetration_depth,
-    signed_distance,
     simulation_displacement,
     surface_distance,
 )
@@ -37,14 +36,6 @@ FREE_FALL_CONTINUOUS = 0.5 * G * (N * DT) ** 2  # 0.1043 m
 
 def box(extents, centre=(0.0, 0.0, 0.0)):
     return trimesh.creation.box(extents=extents).apply_translation(centre)
-
-
-def analytic_box_signed_distance(q, half):
-    """Signed distance to an origin-centred axis-aligned box, positive inside."""
-    d = np.abs(q) - half
-    outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
-    inside = np.minimum(d.max(axis=1), 0.0)
-    return -(outside + inside)
 
 
 # ---------------------------------------------------------------------------
@@ -76,17 +67,6 @@ def test_mesh_contains_concave_torus():
     got = mesh_contains(m.vertices, m.faces, q)
     assert np.array_equal(got[clear], (rho < r)[clear])
     assert not mesh_contains(m.vertices, m.faces, [[0.0, 0.0, 0.0]])[0]  # the hole
-
-
-def test_signed_distance_box_matches_analytic():
-    half = np.array([0.04, 0.025, 0.015])
-    m = box(2 * half)
-    rng = np.random.default_rng(1)
-    q = rng.uniform(-0.07, 0.07, size=(3000, 3))
-    q = q[np.abs(np.abs(q) - half).min(axis=1) > 1e-4]  # not on a face plane
-    sd = signed_distance(m.vertices, m.faces, q)
-    np.testing.assert_allclose(sd, analytic_box_signed_distance(q, half), atol=1e-12)
-    assert (sd[np.all(np.abs(q) < half, axis=1)] > 0).all()
 
 
 def _brute_surface_distance(m: trimesh.Trimesh, q: np.ndarray) -> np.ndarray:
@@ -367,7 +347,7 @@ def test_vhacd_cache_is_created_and_reused(cup, tmp_path):
 
     # the entry really is what gets simulated: swap in the cup's single convex hull
     hull = cup.convex_hull
-    from obman_gen.objects.mesh_io import obj_text
+    from obman_gen.geometry.obj_io import obj_text
 
     hull_file.write_text(obj_text(hull.vertices - cup.center_mass, hull.faces))
     swapped = simulation_displacement(rod.vertices, rod.faces, cup.vertices, cup.faces, vhacd_cache_dir=cache)

@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 
 from obman_gen.config import load_config
-from obman_gen.data.fabricate import fabricate_dataset
-from render.plan import PlanError, load_or_create_plan, plan_from_config
-from render.shard import _prepare_dataset_dir
+from obman_gen.dataset.fabricate import fabricate_dataset
+from obman_gen.dataset.card import load_or_create_plan
+from obman_gen.dataset.plan import PlanError, plan_from_config
+from render.shard import prepare_dataset_dir
 
 
 def _cfg(out: Path, n: int, shard_size: int):
@@ -33,7 +34,7 @@ def test_other_plan_refused_before_the_plan_file_is_touched(tmp_path):
     plan_file = tmp_path / "manifests" / "render_plan.json"
     assert _ranges(load_or_create_plan(a)) == [("train", 0, 2), ("train", 2, 4)]  # 4 samples in shards of 2
     assert _ranges(json.loads(plan_file.read_text())) == [("train", 0, 2), ("train", 2, 4)]
-    _prepare_dataset_dir(a, out, plan_from_config(a))
+    prepare_dataset_dir(a, out, plan_from_config(a))
     fabricate_dataset(out, ids=range(2), size=64)  # shard 0 rendered under plan a
     before = plan_file.read_bytes()
     for b in (_cfg(out, 6, 2), _cfg(out, 4, 3)):  # more samples; another shard size
@@ -52,14 +53,14 @@ def test_plan_of_a_dataset_not_started_is_rewritten_with_a_warning(tmp_path, cap
     out = tmp_path / "ds"
     a, b = _cfg(out, 4, 2), _cfg(out, 6, 2)
     load_or_create_plan(a)
-    _prepare_dataset_dir(a, out, plan_from_config(a))  # a card, no sample yet
-    with caplog.at_level(logging.WARNING, logger="render.plan"):
+    prepare_dataset_dir(a, out, plan_from_config(a))  # a card, no sample yet
+    with caplog.at_level(logging.WARNING, logger="obman_gen.dataset.card"):
         assert _ranges(load_or_create_plan(b)) == [("train", 0, 2), ("train", 2, 4), ("train", 4, 6)]
     assert "rewritten" in caplog.text and "'train': 4" in caplog.text and "'train': 6" in caplog.text
     assert _ranges(json.loads((tmp_path / "manifests" / "render_plan.json").read_text())) == \
         [("train", 0, 2), ("train", 2, 4), ("train", 4, 6)]
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="render.plan"):
+    with caplog.at_level(logging.WARNING, logger="obman_gen.dataset.card"):
         load_or_create_plan(b)  # unchanged: nothing written, nothing said
     assert not caplog.text
 

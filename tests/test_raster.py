@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from obman_gen.scene import LABEL_OBJECT, LABEL_RIGHT_HAND, Camera, MaterialSpec, MeshSpec, SceneDescription
-from render.filters import HAND_LABELS, Visibility
+from obman_gen.dataset.layout import HAND_LABELS, LABEL_OBJECT, LABEL_RIGHT_HAND
+from obman_gen.scene import Camera, MaterialSpec, MeshSpec, SceneDescription
+from render.filters import Visibility
 from render.prepass import Margin, clear_rejection
 from render.raster import iou, rasterize, render_labels, render_views
 

@@ -366,7 +366,7 @@ def test_train_resume_and_evaluate(tmp_path, hand_model, fake):
 def test_experiment_runs_two_stages_with_control_and_resumes(tmp_path, hand_model):
     """`obman-gen experiment` on a fabricated on-disk dataset: three runs, their evaluations, the
     results table with its checks; run again, nothing is retrained or re-evaluated."""
-    from obman_gen.data.fabricate import fabricate_dataset
+    from obman_gen.dataset.fabricate import fabricate_dataset
     from obman_gen.reference.experiment import run_experiment
 
     root = tmp_path / "ds"

@@ -116,13 +116,13 @@ def test_prepass_keeps_the_same_attempts_and_files(planned, tmp_path):  # noqa: 
     """The same seed gives the same dataset with the pre-pass and prefetching on (the shard runner
     samples the next index while Cycles renders) and both off (one index after the other): kept
     attempts, rejection reasons, meta and label files; only where each rejection was decided differs."""
-    from render.plan import load_or_create_plan
+    from obman_gen.dataset.card import load_or_create_plan
     from render.sample import SampleRenderer
-    from render.shard import _prepare_dataset_dir, render_shard
+    from render.shard import prepare_dataset_dir, render_shard
 
     off = tmp_path / "ds_off"
     cfg = _size_cfg(planned, off, extra=("render.prepass=false",))
-    _prepare_dataset_dir(cfg, off, load_or_create_plan(cfg))
+    prepare_dataset_dir(cfg, off, load_or_create_plan(cfg))
     r = SampleRenderer(cfg, "train")
     try:
         infos = [r.render_index(i) for i in range(4)]  # no prefetch

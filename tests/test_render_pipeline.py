@@ -64,7 +64,7 @@ def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):
     assert (out / "body_model" / "EMBEDDED_BODY.npz").read_bytes() == shipped_bytes(BODY_FILE)
     assert (out / meta["obj_path"]).is_file() and (out / meta["obj_path"]).parent.joinpath("surface_points.pkl").is_file()
     # docs/dataset_format.md's meta contract, from the files themselves.
-    from obman_gen.data.io import read_exr_channel
+    from obman_gen.loader.io import read_exr_channel
 
     for i in range(3):
         paths = sample_paths(out, "train", i)
@@ -204,7 +204,7 @@ def test_user_body_textures_dress_the_body(planned, tmp_path):
 
 def test_loader_reads_rendered_dataset(planned, tmp_path):
     """The torch loader on a dataset the pipeline rendered: annotations line up with the pixels."""
-    from obman_gen.data import ObManDataset
+    from obman_gen.loader import ObManDataset
 
     out = tmp_path / "ds"
     _render(_cfg(planned, out, n=2, extra=("render.body=false",)))

@@ -686,8 +686,8 @@ def test_real_views_differ_and_a_view_rerenders_byte_identical(planned, tmp_path
     again) is the same bytes. The engine's camera clips at the rasteriser's near plane."""
     pytest.importorskip("bpy")
     from render import raster
-    from render.plan import load_or_create_plan
-    from render.shard import _prepare_dataset_dir
+    from obman_gen.dataset.card import load_or_create_plan
+    from render.shard import prepare_dataset_dir
 
     extra = ("render.views_per_scene=3", "render.z_min=0.6", "render.z_max=0.6")
     out = tmp_path / "views"
@@ -707,7 +707,7 @@ def test_real_views_differ_and_a_view_rerenders_byte_identical(planned, tmp_path
                 assert files[i][key] != files[j][key], (i, j, key)
     fresh = tmp_path / "fresh"
     cfg = _cfg(planned, fresh, n=3, extra=extra)
-    _prepare_dataset_dir(cfg, fresh, load_or_create_plan(cfg))
+    prepare_dataset_dir(cfg, fresh, load_or_create_plan(cfg))
     r = SampleRenderer(cfg, "train")
     try:
         assert r.engine.scene.camera.data.clip_start == pytest.approx(raster.NEAR, rel=1e-6)

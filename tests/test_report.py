@@ -11,7 +11,7 @@ import pytest
 
 from obman_gen.atomic import write_pickle
 from obman_gen.cli import main
-from obman_gen.data.fabricate import fabricate_dataset
+from obman_gen.dataset.fabricate import fabricate_dataset
 from obman_gen.safe_pickle import safe_load
 
 

@@ -14,8 +14,8 @@ import pytest
 import torch
 
 from chumpy_pickle import pickle_with_chumpy
-from obman_gen.data import ObManDataset, ObManSampleError
-from obman_gen.data.fabricate import fabricate_dataset
+from obman_gen.loader import ObManDataset, ObManSampleError
+from obman_gen.dataset.fabricate import fabricate_dataset
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.hand import MANOFileError, load_hand_model
 from obman_gen.safe_pickle import UnsafePickleError, safe_load, safe_loads
@@ -190,7 +190,7 @@ def test_hand_model_dir(ds_root, tmp_path, hand_model):
 # ---------------------------------------------------------------------------- model files
 
 def test_mano_pkl_payload_refused_real_release_format_loads(tmp_path):
-    from test_mano_loader import _fake_model
+    from fakes import fake_mano_model as _fake_model
 
     marker = tmp_path / "ran"
     fake = _fake_model()
@@ -213,7 +213,7 @@ def test_smplh_payloads_never_run(tmp_path):
     import scipy.sparse
 
     from obman_gen.body.smplh import SMPLHFileError, load_smplh
-    from test_smplh import _fake_smplh
+    from fakes import fake_smplh_model as _fake_smplh
 
     marker, fake, cache = tmp_path / "ran", _fake_smplh(), tmp_path / "cache"
     (tmp_path / "smplh").mkdir()

@@ -12,7 +12,7 @@ import trimesh
 
 pytest.importorskip("bpy")
 
-from test_shapenet import BOTTLE, _cylinder_uv, _normalise, _write_shapenet_obj  # noqa: E402
+from shapenet_tree import BOTTLE, cylinder_uv, normalise, write_shapenet_obj  # noqa: E402
 from tiny_pipeline import render_cfg, tiny_planner  # noqa: E402
 
 from grasp_planner.run import plan_manifest  # noqa: E402
@@ -28,9 +28,9 @@ def test_shapenet_object_is_rendered_at_its_manifest_scale(tmp_path, hand_model)
     sn = tmp_path / "ShapeNetCore.v2"
     cyl = trimesh.creation.cylinder(radius=0.25, height=1.0, sections=24)
     cyl.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))  # ShapeNet: +y up
-    cyl = _normalise(cyl)
+    cyl = normalise(cyl)
     cyl.apply_scale(0.9)  # a normalised frame whose diagonal is not exactly 1 (as after a repair drops a part)
-    _write_shapenet_obj(sn / BOTTLE / "9c1bottle", cyl, _cylinder_uv(cyl))
+    write_shapenet_obj(sn / BOTTLE / "9c1bottle", cyl, cylinder_uv(cyl))
     man = tmp_path / "manifests"
     build_object_manifest(out_dir=man, mesh_dir=tmp_path / "meshes", base_seed=0, per_category=0,
                           categories=("bottle",), shapenet_root=sn, split_fractions=(1.0, 0.0, 0.0), verbose=False)

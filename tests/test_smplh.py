@@ -1,9 +1,7 @@
 """SMPL+H through smplx on a fabricated small SMPL+H-format model, and the AMASS MoCap reader."""
 from __future__ import annotations
 
-import pickle
 import sys
-import types
 
 import numpy as np
 from chumpy_pickle import pickle_with_chumpy
@@ -19,57 +17,7 @@ from obman_gen.body.smplh import (SJ, SMPLH_JOINT_NAMES, SMPLHFileError, carry_o
 from obman_gen.body.skeleton import BODY_PART_LABELS  # noqa: E402
 from obman_gen.hand.schema import JOINT_NAMES as MANO_NAMES  # noqa: E402
 
-BODY_PARENTS = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19]
-PER_JOINT = 6  # octahedron around each joint
-
-
-def _parents() -> list[int]:
-    par = list(BODY_PARENTS)
-    for wrist in (20, 21):
-        for _finger in range(5):
-            first = len(par)
-            par += [wrist, first, first + 1]
-    return par
-
-
-PARENTS = _parents()
-
-
-def _fake_smplh(seed: int = 0) -> dict:
-    """A 52-joint SMPL+H-format model: one small octahedron per joint, rigidly skinned to it."""
-    rng = np.random.default_rng(seed)
-    J = np.zeros((52, 3))
-    for j in range(1, 52):
-        off = rng.normal(scale=0.05, size=3)
-        if j >= 22:  # fingers: along -x (right) / +x (left) from the wrist
-            off = rng.normal(scale=0.01, size=3) + [0.03 if j < 37 else -0.03, 0, 0]
-        J[j] = J[PARENTS[j]] + off
-    octa = 0.01 * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
-    v = (J[:, None, :] + octa[None]).reshape(-1, 3)
-    V = len(v)
-    owner = np.repeat(np.arange(52), PER_JOINT)
-    w = np.zeros((V, 52))
-    w[np.arange(V), owner] = 1.0
-    reg = np.zeros((52, V))
-    reg[owner, np.arange(V)] = 1.0 / PER_JOINT
-    tri = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
-    f = (tri[None] + PER_JOINT * np.arange(52)[:, None, None]).reshape(-1, 3)
-    kt = np.array([[4294967295] + PARENTS[1:], list(range(52))], dtype=np.int64)
-    return {
-        "v_template": v,
-        "f": f.astype(np.uint32),
-        "shapedirs": rng.normal(scale=0.002, size=(V, 3, 16)),
-        "posedirs": rng.normal(scale=0.001, size=(V, 3, 51 * 9)),
-        "J_regressor": reg,
-        "weights": w,
-        "kintree_table": kt,
-        "hands_componentsl": np.eye(45),
-        "hands_componentsr": np.eye(45),
-        "hands_meanl": rng.normal(scale=0.1, size=45),
-        "hands_meanr": rng.normal(scale=0.1, size=45),
-        "bs_style": "lbs",
-        "bs_type": "lrotmin",
-    }
+from fakes import PER_JOINT, SMPLH_PARENTS as PARENTS, fake_smplh_model as _fake_smplh  # noqa: E402,F401
 
 
 @pytest.fixture(scope="module")

@@ -94,7 +94,7 @@ def test_smplh_shard_renders_valid_samples(rendered, hand_model):
         assert meta["verts_3d"].shape == (hand_model.n_verts, 3)  # MANO topology, not SMPL+H's
         assert meta["pose"].shape == (156,) and meta["full_body_2d"].shape == (22, 2)
         assert meta["hand_texture"] is None  # SMPL+H's flat skin shows, not a MANO texture
-    from obman_gen.data import ObManDataset
+    from obman_gen.loader import ObManDataset
 
     item = ObManDataset(out, split="train", mode="all")[0]  # the loader reads it as any ObMan sample
     assert tuple(item["verts3d"].shape) == (hand_model.n_verts, 3) and tuple(item["shape"].shape) == (10,)

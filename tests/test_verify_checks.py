@@ -18,7 +18,7 @@ pytest.importorskip("bpy")
 
 from test_render_pipeline import _cfg, _render, planned  # noqa: E402,F401  (planned: the shared fixture)
 
-from obman_gen.dataset.card import sha256_file  # noqa: E402
+from obman_gen.checksums import sha256_file  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import depth_segm_tolerance, verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402

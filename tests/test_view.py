@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from obman_gen.cli import main
-from obman_gen.data import ObManDataset
-from obman_gen.data.fabricate import fabricate_dataset
+from obman_gen.loader import ObManDataset
+from obman_gen.dataset.fabricate import fabricate_dataset
 
 rr_chunk = pytest.importorskip("rerun.chunk", reason="the view extra (rerun-sdk) is not installed")
 

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import functools
 import gzip
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
+
+from obman_gen.checksums import sha256_bytes
 
 ASSET_DIR = Path(__file__).parent
 MANIFEST_NAME = "ASSETS.json"
@@ -24,10 +25,6 @@ BODY_FILE = "body/EMBEDDED_BODY.npz"
 
 class AssetError(RuntimeError):
     """A shipped asset file is missing or damaged: the installation is broken."""
-
-
-def sha256_bytes(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
 
 
 @functools.cache

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from obman_gen.assets import ASSET_DIR, BODY_FILE, HAND_FILES, MANIFEST_NAME, sha256_bytes
+from obman_gen.assets import ASSET_DIR, BODY_FILE, HAND_FILES, MANIFEST_NAME
+from obman_gen.checksums import sha256_bytes
 from obman_gen.atomic import write_bytes, write_text
 
 log = logging.getLogger(__name__)

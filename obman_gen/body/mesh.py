@@ -4,7 +4,7 @@ The field is sampled on a coarse grid first; only the coarse cells the surface
 can pass through are refined to the fine grid (the rest of the fine grid takes
 the trilinearly upsampled coarse values, whose sign is all marching cubes needs
 there). The marching-cubes mesh is decimated by quadric error and then remeshed
-adaptively (:func:`obman_gen.hand.embedded.remesh.remesh`) with every vertex on the
+adaptively (:func:`obman_gen.geometry.meshing.remesh`, as the embedded hand) with every vertex on the
 zero set: short edges on the face, the hands and the right wrist seam, longer on
 the trunk and legs.
 """
@@ -14,10 +14,9 @@ from typing import Callable
 
 import numpy as np
 import trimesh
-from skimage.measure import marching_cubes
 
-from ..hand.embedded.remesh import collapse_short_edges, flip_edges, relax, split_long_edges
-from ..hand.embedded.surface import _clean, _decimate, _unit_rows, project_onto
+from obman_gen.geometry.meshing import closed_genus0, decimate_closed, iso_surface, project_onto, remesh, unit_rows
+
 from .shape import BodySDF
 
 
@@ -69,37 +68,16 @@ def sample_grid(field: BodySDF, spacing: float, coarse: int = 4) -> tuple[np.nda
     return fine, lo
 
 
-def remesh(v: np.ndarray, f: np.ndarray, h: Callable[[np.ndarray], np.ndarray],
-           project: Callable[[np.ndarray], np.ndarray], normal: Callable[[np.ndarray], np.ndarray],
-           iters: int) -> tuple[np.ndarray, np.ndarray]:
-    """The embedded hand's adaptive remeshing loop (:mod:`obman_gen.hand.embedded.remesh`'s
-    operations), with one relaxation per sweep and edge flips on every other sweep and at
-    the end: at the body's face count the flips' per-edge Python loop dominates."""
-    v = project(v)
-    for it in range(iters):
-        v, f = split_long_edges(v, f, h)
-        v = project(v)
-        v, f = collapse_short_edges(v, f, h)
-        if it % 2 == 0 or it == iters - 1:
-            f = flip_edges(v, f)
-        v = project(relax(v, f, normal))
-    return v, f
-
-
 def extract_mesh(field: BodySDF, h: Callable[[np.ndarray], np.ndarray], spacing: float = 0.006,
                  decimate_faces: int = 20000, remesh_iters: int = 3) -> trimesh.Trimesh:
     """Closed, outward-oriented, genus-0 skin mesh with edge lengths about ``h(x)`` (m)."""
-    vol, lo = sample_grid(field, spacing)
-    verts, faces, _, _ = marching_cubes(vol, level=0.0, spacing=(spacing,) * 3)
-    mesh = trimesh.Trimesh(verts + lo, faces, process=True)
-    mesh = max(mesh.split(only_watertight=False), key=lambda m: len(m.faces))
-    if mesh.volume < 0:
-        mesh.invert()
-    mesh = _decimate(mesh, decimate_faces)
-    normal = lambda p: _unit_rows(field.gradient(p))  # noqa: E731
-    v, f = remesh(mesh.vertices, mesh.faces, h, lambda p: project_onto(field, p, iters=2), normal, remesh_iters)
+    mesh = decimate_closed(iso_surface(*sample_grid(field, spacing), spacing), decimate_faces)
+    normal = lambda p: unit_rows(field.gradient(p))  # noqa: E731
+    # one relaxation per sweep, flips every other sweep: at this face count the flips' Python loop dominates
+    v, f = remesh(mesh.vertices, mesh.faces, h, lambda p: project_onto(field, p, iters=2), normal, remesh_iters,
+                  relax_steps=1, flip_every=2)
     v = project_onto(field, v, iters=2)
-    out = _clean(v, f)
+    out = closed_genus0(v, f)
     if out is None:
         raise RuntimeError("remeshing broke the body mesh's manifoldness")
     if out.volume < 0:

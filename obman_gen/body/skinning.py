@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..hand.embedded.skinning import _project_polyline, smooth_weights, smoothstep
+from obman_gen.geometry.meshing import project_polyline
+
+from ..hand.embedded.skinning import smooth_weights, smoothstep
 from .skeleton import CHAINS, J, N_JOINTS, chain_polyline
 
 #: Per chain joint (after the chain root): (blend centre offset from the joint, half-width), m
@@ -57,7 +59,7 @@ def chain_coords(verts: np.ndarray, joints: np.ndarray, vertex_joint: np.ndarray
     for c, name in enumerate(CHAIN_NAMES):
         idx = np.flatnonzero(chain == c)
         if len(idx):
-            _, s[idx] = _project_polyline(verts[idx], *chain_polyline(name, joints, scale))
+            _, s[idx] = project_polyline(verts[idx], *chain_polyline(name, joints, scale))
     return chain, s
 
 

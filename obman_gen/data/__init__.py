@@ -1,13 +1,7 @@
-"""Loading ObMan-layout datasets (ours or the original generator's) for training.
+"""The name the README has documented for the loader: ``from obman_gen.data import ObManDataset``
+keeps working. The loader lives in :mod:`obman_gen.loader`."""
+from obman_gen.loader import (DatasetNotFoundError, ObManDataset, ObManSampleError, collate_obman,
+                              default_intrinsics, hand_model_file, load_hand_faces)
 
->>> from obman_gen.data import ObManDataset, collate_obman
->>> ds = ObManDataset("out/obman", split="train", mode="all", crop="hand", image_size=256)
->>> loader = ds.loader(batch_size=32, shuffle=True, num_workers=8)  # = DataLoader(..., collate_fn=ds.collate_fn)
-"""
-from obman_gen.data.collate import collate_obman
-from obman_gen.data.dataset import ObManDataset, default_intrinsics, hand_model_file, load_hand_faces
-from obman_gen.data.errors import DatasetNotFoundError, ObManSampleError
-
-__all__ = ["DatasetNotFoundError", "ObManDataset", "ObManSampleError",
-           "collate_obman", "default_intrinsics", "hand_model_file",
-           "load_hand_faces"]
+__all__ = ["DatasetNotFoundError", "ObManDataset", "ObManSampleError", "collate_obman", "default_intrinsics",
+           "hand_model_file", "load_hand_faces"]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from obman_gen.dataset.keypoint_visibility import HAND_LABELS, OBJECT_LABEL
+from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS
 
 
 def mask_box(mask: np.ndarray) -> np.ndarray:
@@ -24,6 +24,6 @@ def sample_boxes(labels_ho: np.ndarray, labels_o: np.ndarray, side: str) -> dict
     """A sample's boxes: ``hand_box`` (this hand's pixels visible in HO), ``obj_box`` (object pixels
     visible in HO), ``obj_box_amodal`` (the object's whole projection: its pixels in O, where the
     hand and body are hidden; clipped to the frame)."""
-    return {"hand_box": mask_box(np.isin(labels_ho, HAND_LABELS[side])),
-            "obj_box": mask_box(labels_ho == OBJECT_LABEL),
-            "obj_box_amodal": mask_box(labels_o == OBJECT_LABEL)}
+    return {"hand_box": mask_box(np.isin(labels_ho, SIDE_HAND_LABELS[side])),
+            "obj_box": mask_box(labels_ho == LABEL_OBJECT),
+            "obj_box_amodal": mask_box(labels_o == LABEL_OBJECT)}

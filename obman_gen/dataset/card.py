@@ -11,7 +11,6 @@ exist, a run whose settings disagree with the card is refused before it renders 
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import platform
@@ -20,16 +19,17 @@ from typing import Any
 
 from obman_gen import __version__
 from obman_gen.atomic import write_bytes, write_json
+from obman_gen.checksums import sha256_file
 from obman_gen.errors import UserError
 from obman_gen.hand.export import export_hand_files
-from obman_gen.dataset.layout import SPLITS
+from obman_gen.dataset.layout import HAND_MODEL_DIR, SPLITS
+from obman_gen.dataset.plan import PlanError, plan_from_config, plan_hash
 from obman_gen.locks import file_lock
 
 log = logging.getLogger(__name__)
 
 CARD = "dataset_card.json"
 RESOLVED_CONFIG = "config.resolved.toml"
-HAND_DIR = "hand_model"
 BODY_DIR = "body_model"
 #: Render settings that change how a run executes, not what it renders (nor are they in the plan's hash).
 EXECUTION_ONLY = ("device", "threads", "recycle_every", "prepass", "n_train", "n_val", "n_test", "shard_size")
@@ -37,14 +37,6 @@ EXECUTION_ONLY = ("device", "threads", "recycle_every", "prepass", "n_train", "n
 
 class DatasetError(UserError, RuntimeError):
     """The dataset folder disagrees with the configuration, or its dataset-level files are damaged."""
-
-
-def sha256_file(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def hand_models(cfg) -> dict[str, Any]:
@@ -88,14 +80,14 @@ def export_model_files(cfg, hands: dict[str, Any], out: Path) -> None:
     to the shipped files (the hand's content), so every machine's dataset carries the same ones."""
     from obman_gen.assets import BODY_FILE, shipped_bytes
 
-    export_hand_files(hands, out / HAND_DIR)
+    export_hand_files(hands, out / HAND_MODEL_DIR)
     if uses_embedded_body(cfg):
         write_bytes(out / BODY_DIR / Path(BODY_FILE).name, shipped_bytes(BODY_FILE))
 
 
 def _model_files(out: Path) -> dict[str, str]:
     """sha256 of every file under ``hand_model/`` and ``body_model/``, by path relative to ``out``."""
-    return {str(p.relative_to(out)): sha256_file(p) for d in (HAND_DIR, BODY_DIR) if (out / d).is_dir()
+    return {str(p.relative_to(out)): sha256_file(p) for d in (HAND_MODEL_DIR, BODY_DIR) if (out / d).is_dir()
             for p in sorted((out / d).iterdir()) if p.is_file() and not p.name.startswith(".")}
 
 
@@ -138,8 +130,8 @@ def check_files(out: Path, card: dict[str, Any]) -> list[str]:
             continue
         if got != sha:
             probs.append(f"{p}: incomplete or changed (sha256 {got[:12]}…, {CARD} records {str(sha)[:12]}…)")
-    hand = out / HAND_DIR
-    if not any(str(rel).startswith(f"{HAND_DIR}/") for rel in files):
+    hand = out / HAND_MODEL_DIR
+    if not any(str(rel).startswith(f"{HAND_MODEL_DIR}/") for rel in files):
         probs.append(f"{hand}: the card records no hand model file")
     return probs
 
@@ -148,8 +140,6 @@ def _write_fresh(cfg, out: Path, plan: dict, hands: dict[str, Any], settings: di
     from importlib.metadata import version
 
     from obman_gen.config import write_resolved_config
-    from render.plan import plan_hash
-
     (out / CARD).unlink(missing_ok=True)  # until the card is rewritten, the folder reads as unfinished
     export_model_files(cfg, hands, out)
     write_resolved_config(cfg, out)
@@ -176,8 +166,6 @@ def prepare_dataset(cfg, out: Path, plan: dict) -> dict[str, Any]:
     Raises DatasetError (before anything is rendered) when samples exist that were rendered with
     other settings, PlanError when they were planned otherwise. Serialised across processes.
     """
-    from render.plan import check_dataset_plan
-
     out.mkdir(parents=True, exist_ok=True)
     hands = hand_models(cfg)
     settings = dataset_settings(cfg, hands)
@@ -207,8 +195,6 @@ def prepare_dataset(cfg, out: Path, plan: dict) -> dict[str, Any]:
 
 def _up_to_date(out: Path, plan: dict, settings: dict[str, Any]) -> bool:
     """Whether the card is this run's (plan and settings) and its files are intact: nothing to write."""
-    from render.plan import plan_hash
-
     try:
         card = read_card(out)
     except DatasetError:
@@ -236,3 +222,42 @@ def _repair(cfg, out: Path, card: dict[str, Any], hands: dict[str, Any]) -> None
         raise DatasetError(f"{out}: dataset-level files cannot be restored: {'; '.join(left)}")
     write_json(out / CARD, card)
     log.warning("%s: restored damaged dataset-level files", out)
+
+
+def load_or_create_plan(cfg, path: str | Path | None = None) -> dict:
+    """The plan of the configuration, written to ``manifests/render_plan.json`` for people and
+    cluster scripts. The dataset folder records the plan it was started with (its card); a
+    configuration whose plan differs from that of a dataset with samples is refused here, before
+    the plan file is rewritten (see :func:`check_dataset_plan`). A plan file that differs for any
+    other reason (a dataset not started yet, another ``paths.out_dir``) is rewritten with a warning."""
+    path = Path(path or Path(cfg.paths.manifests_dir) / "render_plan.json")
+    wanted = plan_from_config(cfg)
+    try:
+        old = json.loads(path.read_text()) if path.is_file() else None
+    except (OSError, ValueError):
+        old = {}
+    if old == wanted:
+        return wanted
+    out = Path(cfg.paths.out_dir)
+    if has_samples(out):
+        try:
+            card = read_card(out)
+        except DatasetError:
+            card = None  # the shard runner reports and repairs a missing card
+        if card is not None:
+            check_dataset_plan(card, wanted, out / CARD)
+    if old is not None:
+        log.warning("%s: rewritten with this configuration's plan (counts %s, shard size %s; it held counts %s, "
+                    "shard size %s)", path, wanted["counts"], wanted["shard_size"],
+                    (old or {}).get("counts"), (old or {}).get("shard_size"))
+    write_json(path, wanted)
+    return wanted
+
+
+def check_dataset_plan(card: dict, plan: dict, card_path: str | Path) -> None:
+    if card.get("plan_hash") != plan_hash(plan):
+        raise PlanError(
+            f"{card_path}: this dataset was started with another render plan (counts {card.get('plan', {}).get('counts')}, "
+            f"shard size {card.get('plan', {}).get('shard_size')}, seed {card.get('base_seed')}) than the configuration's "
+            f"(counts {plan['counts']}, shard size {plan['shard_size']}, seed {plan['base_seed']}); restore the settings, "
+            f"or render into a new paths.out_dir")

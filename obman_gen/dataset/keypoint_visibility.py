@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from obman_gen.dataset.layout import LABEL_BACKGROUND, LABEL_OBJECT, SIDE_HAND_LABELS
+
 VISIBLE, OCCLUDED_OBJECT, OCCLUDED_BODY, SELF_OCCLUDED, OUT_OF_FRAME = 0, 1, 2, 3, 4
 NAMES = ("visible", "occluded_object", "occluded_body", "self_occluded", "out_of_frame")
 #: How much nearer (m) than a keypoint's own skin the rendered surface must be to hide it.
 SKIN_TOLERANCE_M = 0.005
-HAND_LABELS = {"right": (22, 24), "left": (21, 23)}  # palm, fingers
-OBJECT_LABEL = 100
 _SELF_EPS = 1e-6  # ray parameter: hits this close to the keypoint are the keypoint (a surface vertex) itself
 
 
@@ -95,10 +95,10 @@ def keypoint_visibility(coords_2d: np.ndarray, coords_3d: np.ndarray, depth_ho: 
     zi = z[inside]
     skin = own_skin_depth(np.asarray(coords_3d)[inside], hand_verts, hand_faces)
     hidden = d < skin - SKIN_TOLERANCE_M
-    own = np.isin(lab, HAND_LABELS[side])
+    own = np.isin(lab, SIDE_HAND_LABELS[side])
     c = np.full(len(zi), VISIBLE, np.uint8)
     c[own & hidden] = SELF_OCCLUDED
-    c[~own & (lab != OBJECT_LABEL) & (lab != 0) & hidden] = OCCLUDED_BODY
-    c[(lab == OBJECT_LABEL) & (d < zi)] = OCCLUDED_OBJECT
+    c[~own & (lab != LABEL_OBJECT) & (lab != LABEL_BACKGROUND) & hidden] = OCCLUDED_BODY
+    c[(lab == LABEL_OBJECT) & (d < zi)] = OCCLUDED_OBJECT
     code[inside] = c
     return code

@@ -6,6 +6,21 @@ from pathlib import Path
 IMAGE_DIRS = {"HO": "rgb", "H": "rgb_hand", "O": "rgb_obj"}
 SPLITS = ("train", "val", "test")
 
+#: Segmentation label values (SMPL+H part ids, as ObMan used them): 0 background, 1-24 the body's
+#: parts (the hands' palms and fingers among them), 100 the object.
+LABEL_BACKGROUND = 0
+LABEL_LEFT_HAND = 21
+LABEL_RIGHT_HAND = 22
+LABEL_LEFT_FINGERS = 23
+LABEL_RIGHT_FINGERS = 24
+LABEL_OBJECT = 100
+#: (palm, fingers) of each side's hand
+SIDE_HAND_LABELS = {"right": (LABEL_RIGHT_HAND, LABEL_RIGHT_FINGERS), "left": (LABEL_LEFT_HAND, LABEL_LEFT_FINGERS)}
+#: every hand label, of either side
+HAND_LABELS = (LABEL_RIGHT_HAND, LABEL_RIGHT_FINGERS, LABEL_LEFT_HAND, LABEL_LEFT_FINGERS)
+#: every value a segmentation image may hold
+ALLOWED_LABELS = frozenset(range(0, 25)) | {LABEL_OBJECT}
+
 #: The 21 rows of ``coords_3d`` / ``coords_2d``: the wrist, then per finger (thumb, index, middle,
 #: ring, pinky) its joints 1-3 and its tip vertex. Written out, not derived from the hand schema, so
 #: that ``verify`` holds the schema to the format.
@@ -42,16 +57,28 @@ def object_dir(root: str | Path, class_id: str, sample_id: str) -> Path:
     return Path(root) / "objects" / class_id / sample_id / "models"
 
 
-def hand_model_file(root: str | Path, side: str) -> Path | None:
-    """The hand model file a dataset was rendered with (``hand_model/``): the embedded hand's copy,
-    a MANO file, or the file a ``MANO_<SIDE>.pkl.source.txt`` names (MANO is referenced, not copied);
-    None when the dataset has none."""
-    d = Path(root) / "hand_model"
-    for cand in (d / f"EMBEDDED_{side.upper()}.pkl", d / f"MANO_{side.upper()}.pkl"):
+#: A dataset's folder of the hand model files it was rendered with.
+HAND_MODEL_DIR = "hand_model"
+
+
+def hand_model_file(hand_model_dir: str | Path, side: str) -> Path:
+    """The hand model file of ``side`` in ``hand_model_dir`` (a dataset's ``hand_model/`` or a MANO
+    release folder): ``MANO_<SIDE>.pkl``, ``models/MANO_<SIDE>.pkl``, ``EMBEDDED_<SIDE>.pkl``, or the
+    licensed file a ``MANO_<SIDE>.pkl.source.txt`` names (obman-gen references MANO, never copies it).
+    Raises FileNotFoundError naming what was looked for."""
+    d = Path(hand_model_dir)
+    name = f"MANO_{side.upper()}.pkl"
+    for cand in (d / name, d / "models" / name, d / f"EMBEDDED_{side.upper()}.pkl"):
         if cand.is_file():
             return cand
-    ref = d / f"MANO_{side.upper()}.pkl.source.txt"
+    ref = d / f"{name}.source.txt"
     if ref.is_file():
         lines = ref.read_text().splitlines()
-        return Path(lines[0].strip()) if lines else None
-    return None
+        if lines and lines[0].strip():
+            return Path(lines[0].strip())
+    raise FileNotFoundError(f"{d}: no {name}, models/{name}, EMBEDDED_{side.upper()}.pkl or {name}.source.txt")
+
+
+def hand_model_source(path: str | Path) -> str:
+    """'embedded' for the embedded hand's file, else 'mano'."""
+    return "embedded" if Path(path).name.startswith("EMBEDDED_") else "mano"

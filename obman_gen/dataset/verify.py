@@ -1,17 +1,18 @@
 """``obman-gen verify``: check a dataset against the ObMan contract and its own records.
 
-Checks per sample: every file present and decodable (JPEGs strictly: libjpeg only warns
-on a truncated or damaged file); image sizes and intrinsics those of the dataset card;
-meta keys; coords_2d equals the projection of coords_3d; label values allowed; 8-bit depth
-decodes to the EXR depth within quantisation; visibility thresholds (hand pixels, object pixels,
-object visibility); the MANO pose
-reproduces verts_3d; the object model transforms into the camera (within a tolerance that
-grows as pixels get coarser); where a sample has obman-gen's added annotations: contact maps
-agree with the meshes (recomputed exactly on a fixed subset of points), keypoint visibility
-and boxes agree with the depth and labels (recomputed in full), the view keys with the
-object pose. Per dataset: the card, and the files it records by sha256
-(hand model, resolved configuration). Per shard: completion record, settings, counts and
-checksums. Every file is checked and every bad one named; nothing aborts the run.
+One function per check of a sample, in the order :func:`verify_sample` runs them: every file
+present and decodable (JPEGs strictly: libjpeg only warns on a truncated or damaged file);
+``check_reprojection`` (coords_2d is the projection of coords_3d); ``check_size`` and
+``check_camera`` (the card's image size and intrinsics); ``check_labels`` (values of the label
+set, no object in H, no hand in O); ``check_visibility`` (the thresholds the dataset was rendered
+with); ``check_depth_encoding`` (8-bit depth against the segmentation and the EXR);
+``check_hand_pose`` (the dataset's hand posed by the meta's pose, shape and translation gives
+verts_3d and, by name, coords_3d); ``check_object_projection`` (the object model moved by
+affine_transform lands on its pixels); ``check_depth_geometry`` (the EXR depth is the posed
+meshes' depth); ``check_added_annotations`` (contact maps, keypoint visibility, boxes, views).
+Per dataset: the card, and the files it records by sha256 (hand model, resolved configuration).
+Per shard: completion record, settings, counts and checksums. Every file is checked and every bad
+one named; nothing aborts the run. The tolerances are documented in docs/dataset_format.md.
 Returns a list of problems (empty = valid).
 """
 from __future__ import annotations
@@ -28,15 +29,15 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
-from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences, sha256_file
+from obman_gen.checksums import sha256_file
+from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences
 from obman_gen.dataset.depth8 import decode_depth8
-from obman_gen.dataset.layout import KEYPOINT_ORDER, SPLITS, hand_model_file, sample_paths
+from obman_gen.dataset.layout import (ALLOWED_LABELS, HAND_LABELS, HAND_MODEL_DIR, KEYPOINT_ORDER, LABEL_OBJECT,
+                                      SPLITS, hand_model_file, hand_model_source, sample_paths)
 from obman_gen.dataset.meta import REQUIRED_META_KEYS
 from obman_gen.dataset.writer import read_meta
 from obman_gen.safe_pickle import safe_load
 
-ALLOWED_LABELS = set(range(0, 25)) | {100}
-HAND_LABELS = {21, 22, 23, 24}
 SAMPLE_NAME = re.compile(r"^\d{8}\.pkl$")
 #: ObMan's resolution: the pixel tolerances below are stated at it and scale with coarser images.
 REFERENCE_WIDTH = 256
@@ -186,14 +187,17 @@ def _sample_hand(root: Path, side: str, hand=None, _cache: dict = {}):  # noqa: 
     path, size and time), else ``hand`` if it is of that side; None when neither exists."""
     from obman_gen.hand.model import load_hand_file
 
-    path = hand_model_file(root, side)
+    try:
+        path = hand_model_file(root / HAND_MODEL_DIR, side)
+    except FileNotFoundError:
+        path = None
     if path is None or not path.is_file():
         return hand if hand is not None and getattr(hand, "side", None) == side else None
     st = path.stat()
     key = (str(path), side, st.st_size, st.st_mtime_ns)
     if key not in _cache:
         with _blame(path):
-            _cache[key] = load_hand_file(path, side, "embedded" if path.name.startswith("EMBEDDED") else "mano")
+            _cache[key] = load_hand_file(path, side, hand_model_source(path))
     return _cache[key]
 
 
@@ -201,7 +205,7 @@ def _hand_faces(root: Path, side: str, hand=None) -> np.ndarray:
     """(F,3) faces of the dataset's hand of ``side``."""
     model = _sample_hand(root, side, hand)
     if model is None:
-        raise FileProblem(root / "hand_model", f"no {side} hand model file")
+        raise FileProblem(root / HAND_MODEL_DIR, f"no {side} hand model file")
     return np.asarray(model.faces, np.int64)
 
 
@@ -262,8 +266,8 @@ def check_depth_geometry(where: str, exr: dict[str, np.ndarray], segm: np.ndarra
     from obman_gen.geometry.raster import rasterize
 
     hgt, wid = segm.shape[:2]
-    meshes = [(obj_verts, obj_faces, [100])] + ([] if hand_verts is None else
-                                                [(hand_verts, hand_faces, sorted(HAND_LABELS))])
+    meshes = [(obj_verts, obj_faces, [LABEL_OBJECT])] + ([] if hand_verts is None else
+                                                         [(hand_verts, hand_faces, list(HAND_LABELS))])
     alone = rasterize([m[0] for m in meshes], [m[1] for m in meshes], [np.ones(len(m[1])) for m in meshes],
                       _Intrinsics(K, wid, hgt), [[i == k for i in range(len(meshes))] for k in range(len(meshes))])
     probs = []
@@ -287,7 +291,8 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
     """obman-gen's added keys (docs/dataset_format.md, "Added annotations") against the files they
     derive from; keys a sample lacks (an older or original ObMan dataset) are not checked."""
     from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VISIBILITY_KEYS, image_annotations, posed
-    from obman_gen.dataset.contacts import CONTACT_THRESHOLD_M, signed_distance
+    from obman_gen.dataset.contacts import CONTACT_THRESHOLD_M
+    from obman_gen.geometry.distance import signed_distance
 
     probs = []
     if all(k in meta for k in CONTACT_KEYS):
@@ -333,78 +338,79 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
     return probs
 
 
-def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int = 100,
-                  min_ratio: float = 0.4, expected: Expected | None = None) -> list[str]:
-    expected = expected or Expected(min_hand=min_hand, min_ratio=min_ratio)
-    min_hand, min_ratio, min_obj = expected.min_hand, expected.min_ratio, expected.min_obj
-    p = sample_paths(root, split, index)
-    where = f"{split}/{index:08d}"
-    probs = [f"{where}: missing {k} ({v})" for k, v in p.items() if not v.is_file()]
-    if probs:
-        return probs
-    try:
-        meta = read_meta(p["meta"])
-    except Exception as exc:  # a crafted meta is refused by the restricted unpickler: nothing from it runs
-        return [f"{where}: meta {p['meta']} unreadable ({type(exc).__name__}: {exc})"]
-    if not isinstance(meta, dict):
-        return [f"{where}: meta {p['meta']} holds a {type(meta).__name__}, not a dict"]
-    missing = [k for k in REQUIRED_META_KEYS if k not in meta]
-    if missing:
-        probs.append(f"{where}: meta lacks {missing}")
-        return probs
-    K = np.asarray(meta.get("cam_intr", [[480, 0, 128], [0, 480, 128], [0, 0, 1]]), dtype=np.float64)
+def check_reprojection(where: str, meta: dict[str, Any], K: np.ndarray) -> list[str]:
+    """``coords_2d`` is the projection of ``coords_3d`` with ``K`` (CV frame = diag(1,-1,-1) · Blender's)."""
     X = np.asarray(meta["coords_3d"], dtype=np.float64) * np.array([1.0, -1.0, -1.0])
     uv = X @ K.T
-    uv = uv[:, :2] / uv[:, 2:]
-    err = np.abs(uv - np.asarray(meta["coords_2d"], dtype=np.float64)).max()
+    err = np.abs(uv[:, :2] / uv[:, 2:] - np.asarray(meta["coords_2d"], dtype=np.float64)).max()
     if err > REPROJECTION_TOL_PX:
-        probs.append(f"{where}: coords_2d differs from the projection of coords_3d by {err:.4f} px")
-    imgs: dict[str, np.ndarray] = {}
-    for key in ("segm", "depth", "rgb", "rgb_hand", "rgb_obj"):
-        try:
-            imgs[key] = _read_image(p[key])
-        except FileProblem as exc:
-            probs.append(f"{where}: {exc}")
-    if len(imgs) < 5:
-        return probs
-    sizes = {k: v.shape[:2] for k, v in imgs.items()}
-    if len(set(sizes.values())) > 1:
-        return probs + [f"{where}: images differ in size ({', '.join(f'{k} {w}x{h}' for k, (h, w) in sizes.items())})"]
-    hgt, wid = sizes["segm"]
+        return [f"{where}: coords_2d differs from the projection of coords_3d by {err:.4f} px"]
+    return []
+
+
+def check_size(where: str, wid: int, hgt: int, expected: Expected) -> list[str]:
+    """The sample's images are of the dataset card's size (nothing is checked when it records none)."""
     if expected.width is not None and (wid, hgt) != (expected.width, expected.height):
-        return probs + [f"{where}: {wid}x{hgt} images in a {expected.width}x{expected.height} dataset ({CARD})"]
+        return [f"{where}: {wid}x{hgt} images in a {expected.width}x{expected.height} dataset ({CARD})"]
+    return []
+
+
+def check_camera(where: str, K: np.ndarray, wid: int, hgt: int, expected: Expected) -> list[str]:
+    """``cam_intr`` is the dataset card's camera (nothing is checked when it records none)."""
     if expected.focal is not None and not np.allclose(K[[0, 1, 0, 1], [0, 1, 2, 2]],
                                                       [expected.focal, expected.focal, wid / 2, hgt / 2], atol=1e-3):
-        probs.append(f"{where}: cam_intr (focal {K[0, 0]:g}, centre {K[0, 2]:g},{K[1, 2]:g}) is not the dataset's "
-                     f"camera (focal {expected.focal:g}, centre {wid / 2:g},{hgt / 2:g}; {CARD})")
-    segm, depth = imgs["segm"], imgs["depth"]
+        return [f"{where}: cam_intr (focal {K[0, 0]:g}, centre {K[0, 2]:g},{K[1, 2]:g}) is not the dataset's "
+                f"camera (focal {expected.focal:g}, centre {wid / 2:g},{hgt / 2:g}; {CARD})"]
+    return []
+
+
+def check_labels(where: str, segm: np.ndarray) -> list[str]:
+    """Label values of the layout's set; no object in the hand view, no hand in the object view."""
+    probs = []
     bad = set(np.unique(segm).tolist()) - ALLOWED_LABELS
     if bad:
         probs.append(f"{where}: segmentation has labels outside the ObMan set: {sorted(bad)}")
-    ho, h, o = segm[..., 0], segm[..., 1], segm[..., 2]
-    if (h == 100).any():
+    if (segm[..., 1] == LABEL_OBJECT).any():
         probs.append(f"{where}: object label in the hand-only view")
-    if np.isin(o, list(HAND_LABELS)).any():
+    if np.isin(segm[..., 2], HAND_LABELS).any():
         probs.append(f"{where}: hand label in the object-only view")
-    n_hand = int(np.isin(ho, list(HAND_LABELS)).sum())
-    n_o = int((o == 100).sum())
-    ratio = (ho == 100).sum() / max(n_o, 1)
-    if n_hand < min_hand:
-        probs.append(f"{where}: {n_hand} hand pixels < {min_hand}")
-    if n_o < min_obj:
-        probs.append(f"{where}: {n_o} object pixels (object view) < {min_obj}")
-    if ratio < min_ratio - 1e-9:
-        probs.append(f"{where}: object visibility {ratio:.2f} < {min_ratio}")
-    try:
-        with _blame(p["depth_exr"]):
-            exr = _read_exr(p["depth_exr"])
-            exr = {view: np.asarray(exr[view]) for view in ("HO", "H", "O")}
-            if any(v.shape != (hgt, wid) for v in exr.values()):
-                raise ValueError(f"channels of {next(iter(exr.values())).shape}, the images are {(hgt, wid)}")
-    except FileProblem as exc:
-        probs.append(f"{where}: {exc}")
-        exr = None
-    band = depth_segm_tolerance(wid)
+    return probs
+
+
+def check_visibility(where: str, segm: np.ndarray, expected: Expected) -> list[str]:
+    """The visibility filter's thresholds the dataset was rendered with (hand pixels in HO, object
+    pixels in O, the share of O's object pixels visible in HO)."""
+    ho, o = segm[..., 0], segm[..., 2]
+    n_hand = int(np.isin(ho, HAND_LABELS).sum())
+    n_o = int((o == LABEL_OBJECT).sum())
+    ratio = (ho == LABEL_OBJECT).sum() / max(n_o, 1)
+    probs = []
+    if n_hand < expected.min_hand:
+        probs.append(f"{where}: {n_hand} hand pixels < {expected.min_hand}")
+    if n_o < expected.min_obj:
+        probs.append(f"{where}: {n_o} object pixels (object view) < {expected.min_obj}")
+    if ratio < expected.min_ratio - 1e-9:
+        probs.append(f"{where}: object visibility {ratio:.2f} < {expected.min_ratio}")
+    return probs
+
+
+def read_depth_exr(path: Path, shape: tuple[int, int]) -> dict[str, np.ndarray]:
+    """The EXR's planar depth per view ('HO', 'H', 'O'), each of ``shape``; FileProblem otherwise."""
+    with _blame(path):
+        exr = _read_exr(path)
+        exr = {view: np.asarray(exr[view]) for view in ("HO", "H", "O")}
+        if any(v.shape != shape for v in exr.values()):
+            raise ValueError(f"channels of {next(iter(exr.values())).shape}, the images are {shape}")
+    return exr
+
+
+def check_depth_encoding(where: str, meta: dict[str, Any], depth: np.ndarray, segm: np.ndarray,
+                         exr: dict[str, np.ndarray] | None) -> list[str]:
+    """The 8-bit depth per view: its maximum 255 (the consumers' decoding needs it), its foreground the
+    segmentation's (within :func:`depth_segm_tolerance`), and, with the EXR, the consumers' decoding
+    within half a quantisation step of the float depth."""
+    probs = []
+    band = depth_segm_tolerance(depth.shape[1])
     for c, (view, prefix) in enumerate(zip(("HO", "H", "O"), ("", "hand_", "obj_"))):
         d8 = depth[..., c]
         fg = d8 > 0
@@ -424,38 +430,93 @@ def verify_sample(root: Path, split: str, index: int, hand=None, min_hand: int =
         if fg.any() and np.abs(dec[fg] - ref[fg]).max() > span / 254 * 0.51 + 1e-6:
             probs.append(f"{where}: depth {view}: 8-bit decode differs from the EXR by "
                          f"{np.abs(dec[fg] - ref[fg]).max() * 1e3:.2f} mm")
+    return probs
+
+
+def check_object_projection(where: str, obj_cam: np.ndarray, labels_o: np.ndarray, K: np.ndarray) -> list[str]:
+    """The object model moved by ``affine_transform`` (``obj_cam``, (N,3) Blender camera frame) projects
+    onto the object's pixels of the O view, within :func:`object_tolerance_px`."""
+    hgt, wid = labels_o.shape
+    pix = (obj_cam * np.array([1.0, -1.0, -1.0])) @ K.T
+    # Pixel i spans [i, i+1) in the projection's (edge) convention: the vertex lies in floor(uv).
+    pix = np.floor(pix[:, :2] / pix[:, 2:]).astype(int)
+    inside = (pix[:, 0] >= 0) & (pix[:, 0] < wid) & (pix[:, 1] >= 0) & (pix[:, 1] < hgt)
+    r = object_tolerance_px(wid)
+    mask = cv2.dilate((labels_o == LABEL_OBJECT).astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
+    on = mask[pix[inside, 1], pix[inside, 0]].mean() if inside.any() else 0.0
+    if on < 0.95:
+        return [f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
+                f"the object's pixels (within {r} px)"]
+    return []
+
+
+def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expected | None = None) -> list[str]:
+    """Every check of one sample (see the module docstring); the problems found, each naming the
+    sample. Files that cannot be read stop the checks that need them, not the others."""
+    expected = expected or Expected()
+    p = sample_paths(root, split, index)
+    where = f"{split}/{index:08d}"
+    probs = [f"{where}: missing {k} ({v})" for k, v in p.items() if not v.is_file()]
+    if probs:
+        return probs
+    try:
+        meta = read_meta(p["meta"])
+    except Exception as exc:  # a crafted meta is refused by the restricted unpickler: nothing from it runs
+        return [f"{where}: meta {p['meta']} unreadable ({type(exc).__name__}: {exc})"]
+    if not isinstance(meta, dict):
+        return [f"{where}: meta {p['meta']} holds a {type(meta).__name__}, not a dict"]
+    missing = [k for k in REQUIRED_META_KEYS if k not in meta]
+    if missing:
+        return [f"{where}: meta lacks {missing}"]
+    K = np.asarray(meta.get("cam_intr", [[480, 0, 128], [0, 480, 128], [0, 0, 1]]), dtype=np.float64)
+    probs += check_reprojection(where, meta, K)
+    imgs: dict[str, np.ndarray] = {}
+    for key in ("segm", "depth", "rgb", "rgb_hand", "rgb_obj"):
+        try:
+            imgs[key] = _read_image(p[key])
+        except FileProblem as exc:
+            probs.append(f"{where}: {exc}")
+    if len(imgs) < 5:
+        return probs
+    sizes = {k: v.shape[:2] for k, v in imgs.items()}
+    if len(set(sizes.values())) > 1:
+        return probs + [f"{where}: images differ in size ({', '.join(f'{k} {w}x{h}' for k, (h, w) in sizes.items())})"]
+    hgt, wid = sizes["segm"]
+    size = check_size(where, wid, hgt, expected)
+    if size:  # a sample of another size is not checked further
+        return probs + size
+    probs += check_camera(where, K, wid, hgt, expected)
+    segm, depth = imgs["segm"], imgs["depth"]
+    probs += check_labels(where, segm) + check_visibility(where, segm, expected)
+    try:
+        exr = read_depth_exr(p["depth_exr"], (hgt, wid))
+    except FileProblem as exc:
+        probs.append(f"{where}: {exc}")
+        exr = None
+    probs += check_depth_encoding(where, meta, depth, segm, exr)
     model_hand = _sample_hand(root, str(meta["side"]), hand)
     if model_hand is None:
-        probs.append(f"{where}: no {meta['side']} hand model in {root / 'hand_model'} to check hand_pose against")
+        probs.append(f"{where}: no {meta['side']} hand model in {root / HAND_MODEL_DIR} to check hand_pose against")
     else:
         probs += check_hand_pose(where, meta, model_hand)
     obj_pkl = root / Path(meta["obj_path"]).with_suffix(".pkl")
     if not obj_pkl.is_file():
         probs.append(f"{where}: object model {obj_pkl} missing")
         return probs
-    # The object model, moved by affine_transform, must project onto the object's pixels in O.
     with _blame(obj_pkl):
         model = safe_load(obj_pkl)
         v = np.asarray(model["vertices"], dtype=np.float64)
         obj_f = np.asarray(model["faces"], np.int64)
     A = np.asarray(meta["affine_transform"], np.float64)
-    cam = (v @ A[:3, :3].T + A[:3, 3]) * np.array([1.0, -1.0, -1.0])
-    pix = cam @ K.T
-    # Pixel i spans [i, i+1) in the projection's (edge) convention: the vertex lies in floor(uv).
-    pix = np.floor(pix[:, :2] / pix[:, 2:]).astype(int)
-    inside = (pix[:, 0] >= 0) & (pix[:, 0] < wid) & (pix[:, 1] >= 0) & (pix[:, 1] < hgt)
-    r = object_tolerance_px(wid)
-    mask = cv2.dilate((o == 100).astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
-    on = mask[pix[inside, 1], pix[inside, 0]].mean() if inside.any() else 0.0
-    if on < 0.95:
-        probs.append(f"{where}: only {100 * on:.0f}% of the object model, moved by affine_transform, projects onto "
-                     f"the object's pixels (within {r} px)")
+    obj_cam = v @ A[:3, :3].T + A[:3, 3]
+    probs += check_object_projection(where, obj_cam, segm[..., 2], K)
     if exr is not None and model_hand is not None:
         # SMPL+H renders its own hand (the MANO annotations follow a fit to it): only the object is compared.
         hand_v = None if meta.get("body_model") == "smplh" else np.asarray(meta["verts_3d"], np.float64)
-        probs += check_depth_geometry(where, exr, segm, K, hand_v,
-                                      np.asarray(model_hand.faces, np.int64), v @ A[:3, :3].T + A[:3, 3], obj_f)
-    probs += check_added_annotations(root, where, meta, ho, o, None if exr is None else exr["HO"], v, obj_f, hand)
+        probs += check_depth_geometry(where, exr, segm, K, hand_v, np.asarray(model_hand.faces, np.int64), obj_cam,
+                                      obj_f)
+    probs += check_added_annotations(root, where, meta, segm[..., 0], segm[..., 2],
+                                     None if exr is None else exr["HO"], v, obj_f, hand)
     return probs
 
 
@@ -554,7 +615,7 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
         rep.problems += check_files(root, card)
     except DatasetError as exc:
         rep.problems.append(str(exc))
-    hand_dir = root / "hand_model"
+    hand_dir = root / HAND_MODEL_DIR
     if not hand_dir.is_dir() or not any(p.is_file() for p in hand_dir.iterdir()):
         rep.problems.append(f"{hand_dir}: missing or empty")
     rep.problems += _check_hand_model_files(hand_dir)

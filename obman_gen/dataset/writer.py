@@ -16,7 +16,7 @@ import numpy as np
 from obman_gen.atomic import atomic_path, write_pickle
 from obman_gen.dataset.depth8 import encode_depth8
 from obman_gen.dataset.layout import object_dir, sample_paths
-from obman_gen.objects.mesh_io import write_obj
+from obman_gen.geometry.obj_io import write_obj
 from obman_gen.safe_pickle import safe_load
 from obman_gen.scene import VIEWS
 

@@ -2,8 +2,6 @@
 the conventions the rest of obman-gen relies on (keypoint order, tips, parts, limits)."""
 from __future__ import annotations
 
-import gzip
-import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,13 +10,13 @@ from typing import Any
 import numpy as np
 import scipy.sparse
 
+from obman_gen.checksums import sha256_file
 from obman_gen.hand import lbs as _lbs
 from obman_gen.hand.kinematics import derive_joint_axes, pose_from_dofs
 from obman_gen.hand.mano_pkl import MANOFileError, parents_from_kintree, read_mano_pkl
 from obman_gen.hand.schema import (
     FINGERS,
     JOINT_NAMES,
-    KEYPOINT_NAMES,
     N_JOINTS,
     N_SHAPE,
     keypoint_joint_index,
@@ -177,11 +175,7 @@ class HandModel:
 def file_sha256(path: str | os.PathLike) -> str:
     """sha256 of a model file's pickle (of the decompressed content for ``.gz``), so the shipped
     embedded hand and its plain copy next to a dataset have one checksum."""
-    h = hashlib.sha256()
-    with (gzip.open if Path(path).suffix == ".gz" else open)(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    return sha256_file(path, decompress_gz=True)
 
 
 def model_from_dict(data: dict[str, Any], side: str, source: str, path: str = "", sha256: str = "") -> HandModel:

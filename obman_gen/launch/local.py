@@ -1,43 +1,28 @@
-"""Local engine: a ``concurrent.futures`` process pool on this machine.
+"""Local engine: the tasks on this machine, in :mod:`obman_gen.executor`'s worker processes.
 
-Workers are spawned (never forked: bpy and BLAS do not survive a fork) and recycled after
-``recycle`` tasks (Blender leaks across scenes): the pool takes ``jobs * recycle`` tasks, is shut
-down and replaced. (``max_tasks_per_child`` would be the obvious tool, but Python 3.11's executor
-can stop replacing exited workers and hang: measured here, a 26-shard launch stalled after 8.)
-A task that raises is resubmitted; a worker that dies (SIGKILL, OOM, segfault) breaks the pool,
-which is rebuilt and every unfinished task resubmitted -- only the tasks that had started count
-the failed attempt.
+Workers are spawned (bpy and BLAS do not survive a fork) and recycled after ``recycle`` tasks
+(Blender leaks across scenes). A task that raises, or whose worker died (SIGKILL, OOM, segfault),
+goes round again up to ``retries`` times; a death costs only the task that worker held. Input
+errors come back as a :class:`TaskResult` with ``error`` set (see :func:`run_task`), not retried.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
-import queue as queue_mod
-from collections import Counter
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+import sys
+from pathlib import Path
+
+from obman_gen.executor import Event, Executor
+from obman_gen.executor import Task as ExecutorTask
+from obman_gen.executor import report as report_progress
 
 from .progress import Progress
 from .tasks import Task, TaskResult, run_task
 
-_EVENTS = None  # the worker's end of the event queue, set by the pool initializer
 
-
-def _init_worker(events) -> None:
-    import sys
-    from pathlib import Path
-
+def _local_task(cfg_dict: dict, task: Task, threads: int) -> TaskResult:
+    """One task in a worker process; its progress events travel through the executor."""
     # A driver that imported bpy passes bpy's script folders on sys.path; they shadow the real module.
     sys.path[:] = [p for p in sys.path if "bpy" not in Path(p).parts]
-    global _EVENTS
-    _EVENTS = events
-
-
-def _report(kind: str, key: str, n: int) -> None:
-    _EVENTS.put((kind, key, n))
-
-
-def _pool_task(cfg_dict: dict, task: Task, threads: int) -> TaskResult:
-    return run_task(cfg_dict, task, _report, threads=threads)
+    return run_task(cfg_dict, task, lambda kind, key, n: report_progress((kind, n)), threads=threads)
 
 
 class LocalEngine:
@@ -50,60 +35,17 @@ class LocalEngine:
         return f"local process pool, {self.jobs} workers"
 
     def execute(self, cfg_dict: dict, tasks: list[Task], threads: int, progress: Progress) -> dict[str, TaskResult | str]:
-        ctx = mp.get_context("spawn")
-        events = ctx.Queue()
-        pending = {t.key: t for t in tasks}
-        attempts: Counter = Counter()
-        out: dict[str, TaskResult | str] = {}
+        """Run ``tasks``; each key maps to its :class:`TaskResult`, or to why its last attempt failed."""
+        ex = Executor(_local_task, jobs=self.jobs, recycle_after=self.recycle, retries=self.retries)
 
-        def fail_or_retry(key: str, why: str) -> bool:
-            """Count a failed attempt; True when the task goes round again."""
-            attempts[key] += 1
-            if attempts[key] > self.retries:
-                out[key] = f"{why} (after {attempts[key]} attempts)"
-                pending.pop(key)
-                return False
-            progress.retried(key, why)
-            return True
+        def on_event(ev: Event) -> None:
+            if ev.kind == "progress":
+                kind, n = ev.payload
+                progress.event(kind, ev.key, n)
+            elif ev.kind == "retry":
+                progress.retried(ev.key, ev.payload)
+            elif ev.kind == "done" and ev.payload.ok:
+                progress.finished(ev.payload.value)
 
-        while pending:
-            running: set[str] = set()
-            # One pool per round of jobs * recycle tasks: every worker process does about `recycle`.
-            keys = list(pending)[: self.jobs * self.recycle] if self.recycle else list(pending)
-            with ProcessPoolExecutor(max_workers=min(self.jobs, len(keys)), mp_context=ctx,
-                                     initializer=_init_worker, initargs=(events,)) as pool:
-                futs = {pool.submit(_pool_task, cfg_dict, pending[k], threads): k for k in keys}
-                broken = False
-                while futs and not broken:
-                    done, _ = wait(list(futs), timeout=0.5, return_when=FIRST_COMPLETED)
-                    self._drain(events, progress, running)
-                    for f in done:
-                        key = futs.pop(f)
-                        try:
-                            out[key] = f.result()
-                            pending.pop(key)
-                            running.discard(key)
-                            progress.finished(out[key])
-                        except BrokenProcessPool:
-                            broken = True
-                        except Exception as exc:  # the task raised: resubmit it to the same pool
-                            running.discard(key)
-                            if fail_or_retry(key, f"{type(exc).__name__}: {exc}"):
-                                futs[pool.submit(_pool_task, cfg_dict, pending[key], threads)] = key
-                self._drain(events, progress, running)
-            if broken:  # a worker died; whoever was running pays an attempt, the rest just go round
-                for key in sorted(running):
-                    if key in pending:
-                        fail_or_retry(key, "worker process died")
-        return out
-
-    @staticmethod
-    def _drain(events, progress: Progress, running: set[str]) -> None:
-        while True:
-            try:
-                kind, key, n = events.get_nowait()
-            except queue_mod.Empty:
-                return
-            if kind == "start":
-                running.add(key)
-            progress.event(kind, key, n)
+        results = ex.run([ExecutorTask(t.key, (cfg_dict, t, threads)) for t in tasks], on_event)
+        return {key: r.value if r.ok else f"{r.error} (after {r.attempts} attempts)" for key, r in results.items()}

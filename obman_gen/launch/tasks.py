@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from obman_gen.config import Config, _apply
+from obman_gen.config import Config, apply_overrides
 
 Report = Callable[[str, str, int], None]  # report(kind, task_key, n): "start" / "unit" events to the driver
 
@@ -50,7 +50,7 @@ def absolute_paths(cfg: Config) -> Config:
 
 def config_from_dict(cfg_dict: dict) -> Config:
     cfg = Config()
-    _apply(cfg, cfg_dict, "launch task")
+    apply_overrides(cfg, cfg_dict, "launch task")
     return cfg
 
 
@@ -59,7 +59,7 @@ def grasp_tasks(cfg: Config, split: str | None = None, category: str | None = No
                 batch: int = 1) -> tuple[list[Task], int]:
     """Tasks for every selected object without a finished, compatible grasp file; also the count already done."""
     from grasp_planner.grasp_file import grasp_path
-    from grasp_planner.run import _is_done
+    from grasp_planner.run import is_done
     from obman_gen.hand.model import load_hand_model
     from obman_gen.objects.library import ObjectLibrary
 
@@ -69,7 +69,7 @@ def grasp_tasks(cfg: Config, split: str | None = None, category: str | None = No
     ids = lib.ids(split=split, category=category)
     if limit:
         ids = ids[:limit]
-    todo = [oid for oid in ids if not _is_done(grasp_path(manifests / "grasps", oid), model, lib.record(oid)["mesh_sha256"])]
+    todo = [oid for oid in ids if not is_done(grasp_path(manifests / "grasps", oid), model, lib.record(oid)["mesh_sha256"])]
     batch = max(1, int(batch))
     # Keys name the first object, so a task keeps its key when earlier objects finish between runs.
     tasks = [Task(key=f"grasps/{todo[k]}", kind="grasps", items=tuple(todo[k:k + batch]), units=len(todo[k:k + batch]))
@@ -77,35 +77,34 @@ def grasp_tasks(cfg: Config, split: str | None = None, category: str | None = No
     return tasks, len(ids) - len(todo)
 
 
-_GRASP_WORKER: dict[str, Any] = {}
+_GRASP_WORKER: dict[str, Any] = {}  # this worker's GraspWorker, kept across tasks of one hand and manifest
 
 
 def _run_grasps(cfg: Config, task: Task, report: Report) -> TaskResult:
-    from grasp_planner import run as grun
     from grasp_planner.grasp_file import grasp_path
     from grasp_planner.planner import planner_params
+    from grasp_planner.run import GraspWorker, failure_record
 
     manifests = Path(cfg.paths.manifests_dir)
     grasps_dir = manifests / "grasps"
     init = (cfg.hand.side, cfg.paths.mano_dir or None, str(manifests / "objects.jsonl"))
     if _GRASP_WORKER.get("init") != init:  # the hand and library load once per worker process
-        grun._init_worker(*init)
-        _GRASP_WORKER["init"] = init
+        _GRASP_WORKER.update(init=init, worker=GraspWorker(*init))
+    worker: GraspWorker = _GRASP_WORKER["worker"]
     params = planner_params(cfg)
     params.vhacd_cache_dir = str(grasps_dir / ".vhacd_cache")
     res = TaskResult(key=task.key, ok=True)
-    lib, model = grun._WORKER["lib"], grun._WORKER["model"]
     for oid in task.items:
         path = grasp_path(grasps_dir, oid)
-        if grun._is_done(path, model, lib.record(oid)["mesh_sha256"]):
+        if worker.is_done(oid, path):
             res.resumed += 1
         else:
             try:
-                grun._plan_one(oid, cfg.seed, str(path), params)
+                worker.plan_one(oid, cfg.seed, str(path), params)
                 res.done += 1
             except Exception as exc:  # a broken object fails alone; the batch goes on
                 res.ok = False
-                row = grun.failure_record(oid, exc)
+                row = failure_record(oid, exc)
                 res.failures.append({"item": row.pop("object_id"), **row})
         report("unit", task.key, 1)
     return res
@@ -119,8 +118,9 @@ def render_tasks(cfg: Config, shards: list[int] | None = None) -> tuple[list[Tas
     so concurrent shard tasks never race to write them.
     """
     from render.inputs import check_render_inputs
-    from render.plan import load_or_create_plan, plan_from_config, shards_of
-    from render.shard import ShardError, _done, _prepare_dataset_dir, record_path
+    from obman_gen.dataset.card import load_or_create_plan
+    from obman_gen.dataset.plan import plan_from_config, shards_of
+    from render.shard import ShardError, prepare_dataset_dir, record_path, sample_done
 
     plan = plan_from_config(cfg)  # written (below) only once the inputs are known to be there
     all_shards = shards_of(plan)
@@ -132,14 +132,14 @@ def render_tasks(cfg: Config, shards: list[int] | None = None) -> tuple[list[Tas
     todo_shards = [all_shards[k] for k in ids if not record_path(out, k).is_file()]
     check_render_inputs(cfg, sorted({s.split for s in todo_shards}))
     load_or_create_plan(cfg)
-    _prepare_dataset_dir(cfg, out, plan)
+    prepare_dataset_dir(cfg, out, plan)
     tasks, complete = [], 0
     for k in ids:
         s = all_shards[k]
         if record_path(out, k).is_file():
             complete += 1
             continue
-        todo = sum(not _done(out, s.split, i) for i in s.indices())
+        todo = sum(not sample_done(out, s.split, i) for i in s.indices())
         tasks.append(Task(key=f"render/shard_{k:04d}", kind="render", items=(k,), units=todo))
     return tasks, complete
 
@@ -162,7 +162,7 @@ def _worker_renderer(cfg: Config, split: str):
 
 
 def _run_render(cfg: Config, task: Task, report: Report) -> TaskResult:
-    from render.plan import plan_from_config, shards_of
+    from obman_gen.dataset.plan import plan_from_config, shards_of
     from render.shard import render_shard
 
     shard_id = task.items[0]

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any, Iterator
 import numpy as np
 
 from obman_gen.errors import UserError
+from obman_gen.geometry import obj_io
+from obman_gen.geometry.obj_io import ObjFileError
 
 if TYPE_CHECKING:
     import trimesh
@@ -54,63 +56,20 @@ class ObjectMesh:
         return np.ptp(self.vertices, axis=0)
 
 
-class MeshFileError(UserError, ValueError):
+class MeshFileError(ObjFileError):
     """A manifest mesh file that cannot be read as the OBJ it should be."""
 
 
 def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Parse a Wavefront OBJ keeping OBJ's separate position and UV indices.
-
-    trimesh splits vertices at UV seams, which opens a watertight surface;
-    this keeps positions shared. Polygons are fan-triangulated.
-
-    Returns:
-        vertices (V,3) float64, faces (F,3) int64, vt (T,2) or None, ft (F,3) or None
-        (None unless every face has UV indices).
+    """A manifest mesh: :func:`obman_gen.geometry.obj_io.read_obj`, whose error here also names the fix.
 
     Raises:
-        MeshFileError: a malformed number or line, a non-finite vertex, or a face index outside
-            the vertex (or UV) list, naming the file.
+        MeshFileError: the file is damaged (it names the file and `obman-gen assets`).
     """
     try:
-        vertices, faces, uv, ft = _parse_obj(path)
-    except (ValueError, IndexError) as exc:
-        raise MeshFileError(f"{path}: not a readable OBJ mesh ({exc}); rewrite it (`obman-gen assets`)") from None
-    bad = (not np.all(np.isfinite(vertices)) and "a vertex is not finite") \
-        or (faces.size and (faces.min() < 0 or faces.max() >= len(vertices)) and "a face index is outside the vertices") \
-        or (ft is not None and (ft.min() < 0 or ft.max() >= len(uv)) and "a UV index is outside the UVs")
-    if bad:
-        raise MeshFileError(f"{path}: not a readable OBJ mesh ({bad}); rewrite it (`obman-gen assets`)")
-    return vertices, faces, uv, ft
-
-
-def _parse_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    v, vt, f, ft = [], [], [], []
-    all_uv = True
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if line.startswith("v "):
-                v.append(line.split()[1:4])
-            elif line.startswith("vt "):
-                vt.append(line.split()[1:3])
-            elif line.startswith("f "):
-                corners = [c.split("/") for c in line.split()[1:]]
-                pos = [int(c[0]) for c in corners]
-                uvs = [int(c[1]) if len(c) > 1 and c[1] else None for c in corners]
-                has_uv = all(u is not None for u in uvs)
-                all_uv &= has_uv
-                for k in range(1, len(pos) - 1):  # fan triangulation
-                    f.append((pos[0], pos[k], pos[k + 1]))
-                    ft.append((uvs[0], uvs[k], uvs[k + 1]) if has_uv else (0, 0, 0))
-    vertices = np.asarray(v, dtype=np.float64).reshape(-1, 3)
-    faces = np.asarray(f, dtype=np.int64).reshape(-1, 3)
-    faces = np.where(faces < 0, faces + len(vertices), faces - 1)  # OBJ: 1-based, negatives from the end
-    if not (all_uv and vt and len(faces)):
-        return vertices, faces, None, None
-    uv = np.asarray(vt, dtype=np.float64).reshape(-1, 2)
-    ft_arr = np.asarray(ft, dtype=np.int64).reshape(-1, 3)
-    ft_arr = np.where(ft_arr < 0, ft_arr + len(uv), ft_arr - 1)
-    return vertices, faces, uv, ft_arr
+        return obj_io.read_obj(path)
+    except ObjFileError as exc:
+        raise MeshFileError(f"{exc}; rewrite it (`obman-gen assets`)") from None
 
 
 def read_manifest(path: str | os.PathLike) -> tuple[dict, list[dict]]:

@@ -44,10 +44,11 @@ import trimesh
 from tqdm import tqdm
 
 from obman_gen.atomic import atomic_path, write_text
+from obman_gen.checksums import sha256_bytes, sha256_file
 from obman_gen.errors import UserError
+from obman_gen.geometry.obj_io import obj_text, read_obj
 from obman_gen.objects.categories import CATEGORIES, DEFAULT_CATEGORIES
-from obman_gen.objects.library import HEADER_KEY, read_obj
-from obman_gen.objects.mesh_io import obj_text
+from obman_gen.objects.library import HEADER_KEY
 from obman_gen.objects.mesh_folder import MeshFileObject, discover_meshes, prepare_mesh_object
 from obman_gen.objects.sources import MeshSource
 from obman_gen.objects.shapenet import (
@@ -102,18 +103,6 @@ def assign_split(object_id: str, base_seed: int, fractions: Sequence[float] = (0
         if u < edge:
             return name
     return SPLITS[-1]
-
-
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _jsonable(value: Any) -> Any:
@@ -199,7 +188,7 @@ def _write_mesh(path: Path, vertices: np.ndarray, faces: np.ndarray, vt: np.ndar
         tmp.write_bytes(data)
     # Properties come from the file as written (7-decimal vertices), i.e. what the library loads.
     v, f, _, _ = read_obj(path)
-    return _sha256(data), v, f
+    return sha256_bytes(data), v, f
 
 
 def _base_record(job: _Job, mesh_dir: Path, synset: str) -> dict:
@@ -263,7 +252,7 @@ def _shapenet_job(model: ShapeNetModel, base_seed: int, mesh_dir: Path, face_bud
             "manifest_version": MANIFEST_VERSION, "base_seed": int(base_seed), "repair_version": REPAIR_VERSION,
             "face_budget": int(face_budget), "voxel_divisions": int(voxel_divisions),
             "size_range_m": list(CATEGORIES[model.category].size_range_m),
-            "source_sha256": _file_sha256(source) if source.is_file() else None,
+            "source_sha256": sha256_file(source) if source.is_file() else None,
         }
 
     def build() -> dict:
@@ -309,7 +298,7 @@ def _mesh_folder_job(obj: MeshFileObject, base_seed: int, mesh_dir: Path, face_b
             "manifest_version": MANIFEST_VERSION, "base_seed": int(base_seed), "repair_version": REPAIR_VERSION,
             "face_budget": int(face_budget), "voxel_divisions": int(voxel_divisions), "category": obj.category,
             "units": src.units, "up_axis": src.up_axis, "scale_override": obj.lookup(src.scale), "strict": src.strict,
-            "source_sha256": _file_sha256(obj.path) if obj.path.is_file() else None,
+            "source_sha256": sha256_file(obj.path) if obj.path.is_file() else None,
         }
 
     def build() -> dict:
@@ -345,7 +334,7 @@ def _cached(job: _Job, mesh_dir: Path) -> tuple[str, dict] | None:
         entry = saved["record"]
         if kind == "ok":
             mesh = mesh_dir / entry["mesh"]
-            if not mesh.is_file() or _file_sha256(mesh) != entry["mesh_sha256"]:
+            if not mesh.is_file() or sha256_file(mesh) != entry["mesh_sha256"]:
                 continue
             if any(entry.get(k) and not (mesh_dir / entry[k]).is_file() for k in ("texture", "parts")):
                 continue
@@ -380,6 +369,52 @@ def _run_job(job: _Job, mesh_dir: Path, resume: bool) -> tuple[str, dict, bool]:
 
 
 # ----------------------------------------------------------------------------- summary
+
+
+def _procedural_jobs(cats: Sequence[str], per_category: int, base_seed: int, mesh_dir: Path,
+                     generator_version: str | None) -> list[_Job]:
+    return [_procedural_job(c, i, base_seed, mesh_dir, generator_version) for c in cats for i in range(per_category)]
+
+
+def _shapenet_jobs(shapenet_root: str | os.PathLike | None, cats: Sequence[str], max_per_category: int | None,
+                   base_seed: int, mesh_dir: Path, face_budget: int, voxel_divisions: int) -> list[_Job]:
+    if shapenet_root is None:
+        return []
+    models = discover_shapenet(shapenet_root, cats, max_per_category=max_per_category)
+    return [_shapenet_job(m, base_seed, mesh_dir, face_budget, voxel_divisions) for m in models]
+
+
+def _mesh_folder_jobs(mesh_sources: Sequence[MeshSource], base_seed: int, mesh_dir: Path, face_budget: int,
+                      voxel_divisions: int) -> list[_Job]:
+    names = [src.name for src in mesh_sources]
+    if len(set(names)) < len(names):
+        raise ValueError(f"objects.sources: two sources share a name ({names}); give each a distinct 'name'")
+    return [_mesh_folder_job(o, base_seed, mesh_dir, face_budget, voxel_divisions)
+            for src in mesh_sources for o in discover_meshes(src)]
+
+
+def _run_jobs(jobs: list[_Job], mesh_dir: Path, resume: bool, base_seed: int, fractions: tuple[float, ...],
+              verbose: bool) -> tuple[list[dict], list[dict], int, dict[str, list[float]]]:
+    """Build (or reuse) every job: (records with their split, rejections, reused count, build seconds
+    per source), both lists sorted by id."""
+    records: list[dict] = []
+    rejected: list[dict] = []
+    n_reused = 0
+    built_time: dict[str, list[float]] = {}
+    for job in tqdm(jobs, desc="objects", unit="obj", disable=not verbose, dynamic_ncols=True):
+        t = time.perf_counter()
+        kind, rec, reused = _run_job(job, mesh_dir, resume)
+        if reused:
+            n_reused += 1
+        else:
+            built_time.setdefault(job.source, []).append(time.perf_counter() - t)
+        if kind == "ok":
+            records.append(dict(rec, split=assign_split(job.id, base_seed, fractions)))
+        else:
+            rejected.append(rec)
+    records.sort(key=lambda r: r["id"])
+    rejected.sort(key=lambda r: r["id"])
+    return records, rejected, n_reused, built_time
 
 
 @dataclass
@@ -478,38 +513,13 @@ def build_object_manifest(
     mesh_dir.mkdir(parents=True, exist_ok=True)
     mesh_dir_abs = mesh_dir.resolve()
 
-    jobs: list[_Job] = []
     gen_version = _generator_version() if per_category else None
-    if per_category:
-        jobs += [_procedural_job(c, i, base_seed, mesh_dir_abs, gen_version) for c in cats for i in range(per_category)]
-    if shapenet_root is not None:
-        models = discover_shapenet(shapenet_root, cats, max_per_category=max_per_category)
-        jobs += [_shapenet_job(m, base_seed, mesh_dir_abs, face_budget, voxel_divisions) for m in models]
-    names = [src.name for src in mesh_sources]
-    if len(set(names)) < len(names):
-        raise ValueError(f"objects.sources: two sources share a name ({names}); give each a distinct 'name'")
-    for src in mesh_sources:
-        jobs += [_mesh_folder_job(o, base_seed, mesh_dir_abs, face_budget, voxel_divisions) for o in discover_meshes(src)]
-
-    records: list[dict] = []
-    rejected: list[dict] = []
-    n_reused = 0
-    built_time: dict[str, list[float]] = {}
-    for job in tqdm(jobs, desc="objects", unit="obj", disable=not verbose, dynamic_ncols=True):
-        t = time.perf_counter()
-        kind, rec, reused = _run_job(job, mesh_dir_abs, resume)
-        if reused:
-            n_reused += 1
-        else:
-            built_time.setdefault(job.source, []).append(time.perf_counter() - t)
-        if kind == "ok":
-            rec = dict(rec, split=assign_split(job.id, base_seed, fractions))
-            records.append(rec)
-        else:
-            rejected.append(rec)
-
-    records.sort(key=lambda r: r["id"])
-    rejected.sort(key=lambda r: r["id"])
+    # One builder per source: procedural instances, ShapeNet models, each user mesh folder.
+    jobs = (_procedural_jobs(cats, per_category, base_seed, mesh_dir_abs, gen_version)
+            + _shapenet_jobs(shapenet_root, cats, max_per_category, base_seed, mesh_dir_abs, face_budget,
+                             voxel_divisions)
+            + _mesh_folder_jobs(mesh_sources, base_seed, mesh_dir_abs, face_budget, voxel_divisions))
+    records, rejected, n_reused, built_time = _run_jobs(jobs, mesh_dir_abs, resume, base_seed, fractions, verbose)
     splits = {s: sum(r["split"] == s for r in records) for s in SPLITS}
     header = {
         "format": "obman-gen objects",

@@ -1,6 +1,6 @@
 """Training loop of the reference model (paper Sec. 3 and Appendix: Adam, frozen batch norm).
 
-``train(dataset_root, out_dir, ...)`` trains on ``<dataset_root>/train`` (``obman_gen.data.ObManDataset``,
+``train(dataset_root, out_dir, ...)`` trains on ``<dataset_root>/train`` (``obman_gen.loader.ObManDataset``,
 HO images cropped around the hand), writes ``out_dir/checkpoints/epoch_XXXX.pt`` (weights,
 config, statistics, history; ~95 MB) and ``last.pt`` (the same plus the Adam state, ~280 MB)
 after every epoch (atomically), and ``loss_curves.json`` / ``loss_curves.png``.
@@ -34,6 +34,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import DataLoader, Dataset
 
+from obman_gen.dataset.layout import HAND_MODEL_DIR, hand_model_file, hand_model_source
 from obman_gen.hand.model import HandModel, load_hand_file, load_hand_model
 from obman_gen.reference.cli_args import add_train_arguments  # defined apart: the CLI builds its parser without torch
 from obman_gen.reference.contact_loss import ContactLoss
@@ -80,7 +81,7 @@ def prepare_batch(batch: Mapping[str, Any], side: str, image_size: int | None = 
 
 def open_dataset(dataset_root, split: str, image_size: int | None, crop: str = "hand", augment: bool = False,
                  seed: int = 0) -> Dataset:
-    from obman_gen.data import ObManDataset
+    from obman_gen.loader import ObManDataset
 
     return ObManDataset(dataset_root, split=split, mode="all", image_size=image_size, crop=crop, augment=augment,
                         seed=seed, with_depth=False, with_segm=False)
@@ -93,16 +94,14 @@ def resolve_hand_model(dataset_root=None, side: str = "right", mano_dir=None) ->
     if mano_dir:
         return load_hand_model(side, mano_dir=mano_dir)
     if dataset_root is not None:
-        d = Path(dataset_root) / "hand_model"
-        for name, source in ((f"MANO_{side.upper()}.pkl", "mano"), (f"EMBEDDED_{side.upper()}.pkl", "embedded")):
-            if (d / name).is_file():
-                return load_hand_file(d / name, side=side, source=source)
-        ref = d / f"MANO_{side.upper()}.pkl.source.txt"
-        if ref.is_file():
-            target = Path(ref.read_text().splitlines()[0].strip())
-            if not target.is_file():
-                raise FileNotFoundError(f"{ref} points at {target}, which is not here; pass mano_dir=")
-            return load_hand_file(target, side=side, source="mano")
+        try:
+            path = hand_model_file(Path(dataset_root) / HAND_MODEL_DIR, side)
+        except FileNotFoundError:
+            return load_hand_model(side)
+        if not path.is_file():
+            raise FileNotFoundError(f"{Path(dataset_root) / HAND_MODEL_DIR}: the {side} hand's source file names "
+                                    f"{path}, which is not here; pass mano_dir=")
+        return load_hand_file(path, side=side, source=hand_model_source(path))
     return load_hand_model(side)
 
 

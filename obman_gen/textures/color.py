@@ -95,12 +95,6 @@ def hue_difference(h_to, h_from) -> np.ndarray:
     return (np.asarray(h_to, dtype=np.float64) - np.asarray(h_from, dtype=np.float64) + 0.5) % 1.0 - 0.5
 
 
-def ita_degrees(lab) -> np.ndarray:
-    """Individual typology angle arctan((L*-50)/b*) in degrees (skin-colour classification)."""
-    lab = np.asarray(lab, dtype=np.float64)
-    return np.degrees(np.arctan2(lab[..., 0] - 50.0, lab[..., 2]))
-
-
 def mix(a, b, t) -> np.ndarray:
     """Linear blend ``a + (b - a) t`` of colours (..., 3); ``t`` is a scalar or a per-pixel
     weight without the channel axis (e.g. (N,) for (N,3) or (3,) colours)."""

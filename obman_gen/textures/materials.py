@@ -271,10 +271,6 @@ def _camera_live_view(s: Surface, rng: np.random.Generator, x: np.ndarray, y: np
     return np.clip(c, 0, 1)
 
 
-def lcd_off(s: Surface, rng: np.random.Generator) -> np.ndarray:
-    return screen(s, rng, on=False)
-
-
 def tinted(rgb, hue_shift: float = 0.0, sat: float = 1.0, val: float = 1.0) -> np.ndarray:
     """A colour with its HSV adjusted (helper for related part colours)."""
     hsv = rgb_to_hsv(np.asarray(rgb, dtype=np.float64))

@@ -22,8 +22,9 @@ matplotlib.use("Agg")  # files only, no display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from obman_gen.data.dataset import OBJ_LABEL, ObManDataset  # noqa: E402
-from obman_gen.data.index import list_sample_ids  # noqa: E402
+from obman_gen.loader.dataset import ObManDataset  # noqa: E402
+from obman_gen.dataset.layout import LABEL_OBJECT  # noqa: E402
+from obman_gen.loader.index import list_sample_ids  # noqa: E402
 from obman_gen.dataset.layout import SPLITS  # noqa: E402
 from obman_gen.safe_pickle import safe_load  # noqa: E402
 
@@ -110,7 +111,7 @@ def _panel(sample: dict[str, Any]) -> np.ndarray:
         colours = np.full_like(rgb, 150)  # other labelled pixels (the body): grey
         if "hand_mask" in sample:
             colours[big(sample["hand_mask"].numpy())] = (80, 80, 240)
-        colours[labels == OBJ_LABEL] = (240, 160, 40)
+        colours[labels == LABEL_OBJECT] = (240, 160, 40)
         shown = labels > 0
         seg[shown] = (0.45 * rgb[shown] + 0.55 * colours[shown]).astype(np.uint8)
     depth = np.zeros_like(rgb)
@@ -163,7 +164,7 @@ def write_report(root: str | os.PathLike, out_dir: str | os.PathLike | None = No
     out = Path(out_dir) if out_dir is not None else root / "report"
     splits = [s for s in SPLITS if (root / s / "meta").is_dir()]
     if not splits:
-        from obman_gen.data.errors import DatasetNotFoundError
+        from obman_gen.loader.errors import DatasetNotFoundError
 
         raise DatasetNotFoundError(f"{root}: no <split>/meta folder (train, val or test); not an ObMan-layout dataset")
     out.mkdir(parents=True, exist_ok=True)

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from obman_gen.data.dataset import CV_FROM_BLENDER, HAND_LABELS, OBJ_LABEL, ObManDataset, load_hand_faces
-from obman_gen.data.errors import DatasetNotFoundError
+from obman_gen.loader.dataset import CV_FROM_BLENDER, ObManDataset, load_hand_faces
+from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS
+from obman_gen.loader.errors import DatasetNotFoundError
 
 log = logging.getLogger(__name__)
 
@@ -61,10 +62,10 @@ def write_recording(root: str | os.PathLike, index: int, split: str = "train",
     rec.log("world/camera/image/rgb", rr.Image(rgb), static=True)
     if "segm" in s:
         side = s.get("side", "right")
-        palm, fingers = HAND_LABELS[side]
+        palm, fingers = SIDE_HAND_LABELS[side]
         rec.log("world/camera/image/segm", rr.AnnotationContext(
             [(0, "background", (0, 0, 0)), (palm, "palm", (240, 80, 80)), (fingers, "fingers", (240, 160, 80)),
-             (OBJ_LABEL, "object", (40, 160, 240))]), static=True)
+             (LABEL_OBJECT, "object", (40, 160, 240))]), static=True)
         rec.log("world/camera/image/segm", rr.SegmentationImage(s["segm"].numpy().astype(np.uint16)), static=True)
     if "depth" in s:
         rec.log("world/camera/image/depth", rr.DepthImage(s["depth"].numpy(), meter=1.0), static=True)

@@ -204,36 +204,3 @@ def realism_sheet(root: str | os.PathLike, out_path: str | os.PathLike, split: s
     return _save(fig, out_path)
 
 
-def contact_sheet(root: str | os.PathLike, out_path: str | os.PathLike, split: str = "train", index: int = 0,
-                  clip_m: float = 0.02, planner_links: list[str] | None = None) -> Path:
-    """One sample's hand coloured by its contact map (``hand_obj_dist``, 0 … ``clip_m``; cyan: inside
-    the object), seen from four sides, beside the hand with the object; ``planner_links``: the grasp
-    file's ``links_in_contact``, named in the title."""
-    from obman_gen.data.dataset import load_hand_faces
-    from obman_gen.dataset.annotations import posed
-    from obman_gen.dataset.layout import sample_paths
-    from obman_gen.dataset.writer import read_meta
-    from obman_gen.safe_pickle import safe_load
-
-    root = Path(root)
-    meta = read_meta(sample_paths(root, split, index)["meta"])
-    faces, _ = load_hand_faces(root / "hand_model", meta["side"])
-    verts = np.asarray(meta["verts_3d"], np.float64)
-    model = safe_load(root / Path(meta["obj_path"]).with_suffix(".pkl"))
-    obj_v, obj_f = posed(model["vertices"], meta["affine_transform"]), np.asarray(model["faces"])
-    d = np.asarray(meta["hand_obj_dist"], np.float64)[faces].mean(1)
-    cmap = plt.get_cmap("inferno")
-    col = cmap(np.clip(d / clip_m, 0, 1))[:, :3]
-    col[d < 0] = (0.2, 0.9, 0.9)
-    centre = 0.5 * (verts.min(0) + verts.max(0))
-    half = 0.55 * float(np.max(np.ptp(verts, axis=0)))
-    fig, axes = plt.subplots(1, 5, figsize=(12.5, 2.9))
-    for ax, az in zip(axes[:4], (0, 90, 180, 270)):
-        draw_meshes(ax, [MeshLayer(verts, faces, col)], view_rotation(az, 20), f"azimuth {az}°", centre, half)
-    draw_meshes(axes[4], [MeshLayer(verts, faces, col), MeshLayer(obj_v, obj_f, (0.6, 0.6, 0.65))],
-                view_rotation(0, 20), "with the object", centre, 1.6 * half)
-    links = f"; planner contacts: {', '.join(planner_links)}" if planner_links else ""
-    fig.suptitle(f"{split}/{index:08d} hand_obj_dist (black 0 → yellow ≥ {clip_m * 1e3:.0f} mm, cyan inside); "
-                 f"{int(np.sum(meta['hand_contact']))} vertices < 2 mm{links}", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, out_path)

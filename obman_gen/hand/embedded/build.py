@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from obman_gen.geometry.meshing import project_onto
+
 from ..schema import JOINT_NAMES, N_JOINTS
 from .kinematics import pose_from_dofs
 from .mano_order import N_MANO_VERTS, mano_permutation, n_tip_neighbours, refine_tips, reorder_vertices
@@ -19,7 +21,7 @@ from .regressor import joint_regressor
 from .shape_space import SHAPE_COMPONENTS, shape_space
 from .skeleton import FINGER_JOINTS, HandParams, build_skeleton, kintree_table
 from .skinning import check_tip_parts, skinning_weights
-from .surface import HandSDF, extract_mesh, project_onto
+from .surface import HandSDF, extract_mesh
 from .uv import uv_charts
 
 VERSION = "2.0"  # 2.0: exactly 778 vertices, fingertips at MANO's vertex ids

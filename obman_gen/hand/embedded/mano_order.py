@@ -13,9 +13,10 @@ from typing import Any, Callable
 import numpy as np
 import scipy.sparse
 
+from obman_gen.geometry.meshing import edge_faces, split_edges
+
 from ..schema import (FINGERS, MANO_TIP_IDS_MANOPTH, MANO_TIP_IDS_MANOPTH_LEFT, MANO_TIP_IDS_OBMAN,
                       MANO_TIP_IDS_SMPLX)
-from .remesh import _edges, split_edges
 
 N_MANO_VERTS = 778
 #: How far (m) from the fingertip vertex the other conventions' tip vertices lie: any two
@@ -60,7 +61,7 @@ def refine_tips(v: np.ndarray, f: np.ndarray, tip_points: dict[str, np.ndarray],
     for finger, slots in tip_slots().items():
         tip = tips[finger] = int(np.argmin(np.linalg.norm(v - tip_points[finger], axis=1)))
         for _ in range(len(slots) - 1):
-            edges, ef = _edges(f)
+            edges, ef = edge_faces(f)
             # edges to original vertices only, so the second new vertex is not crammed in the first's edge
             inc = np.flatnonzero((edges == tip).any(axis=1) & (edges.max(axis=1) < n_original))
             length = np.linalg.norm(v[edges[inc, 0]] - v[edges[inc, 1]], axis=1)

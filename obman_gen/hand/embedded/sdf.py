@@ -75,11 +75,3 @@ def ellipsoid(p: np.ndarray, centre: np.ndarray, axes: np.ndarray, radii: np.nda
     return np.where(k1 > 0, k0 * (k0 - 1.0) / np.maximum(k1, 1e-12), -r.min())
 
 
-def elliptic_cylinder_x(p: np.ndarray, centre_yz: tuple[float, float], ry: float, rz: float,
-                        x0: float, x1: float) -> np.ndarray:
-    """A cylinder along x with an elliptical (ry, rz) cross-section, cut flat at x0 < x < x1."""
-    y = (p[:, 1] - centre_yz[0]) / ry
-    z = (p[:, 2] - centre_yz[1]) / rz
-    radial = (np.sqrt(y * y + z * z) - 1.0) * min(ry, rz)
-    caps = np.maximum(x0 - p[:, 0], p[:, 0] - x1)
-    return np.maximum(radial, caps)

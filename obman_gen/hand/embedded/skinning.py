@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from obman_gen.geometry.meshing import project_polyline
+
 from ..schema import N_JOINTS
 from .skeleton import FINGER_JOINTS, Skeleton
 
@@ -62,21 +64,6 @@ def chain_polyline(skel: Skeleton, finger: str) -> tuple[np.ndarray, np.ndarray]
     return pts, arc
 
 
-def _project_polyline(v: np.ndarray, pts: np.ndarray, arc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance (V,) to a polyline and arc-length (V,) of the closest point."""
-    best_d = np.full(len(v), np.inf)
-    best_s = np.zeros(len(v))
-    for k in range(len(pts) - 1):
-        a, b = pts[k], pts[k + 1]
-        ab = b - a
-        t = np.clip((v - a) @ ab / (ab @ ab), 0.0, 1.0)
-        d = np.linalg.norm(v - (a + t[:, None] * ab), axis=1)
-        better = d < best_d
-        best_d = np.where(better, d, best_d)
-        best_s = np.where(better, arc[k] + t * (arc[k + 1] - arc[k]), best_s)
-    return best_d, best_s
-
-
 def chain_coords(skel: Skeleton, verts: np.ndarray, part_distance: np.ndarray) -> ChainCoords:
     """Chain membership and arc length of every vertex.
 
@@ -89,7 +76,7 @@ def chain_coords(skel: Skeleton, verts: np.ndarray, part_distance: np.ndarray) -
     dist = np.zeros((len(verts), len(CHAINS)))
     arc = np.zeros((len(verts), len(CHAINS)))
     for c, finger in enumerate(CHAINS):
-        dist[:, c], arc[:, c] = _project_polyline(verts, *chain_polyline(skel, finger))
+        dist[:, c], arc[:, c] = project_polyline(verts, *chain_polyline(skel, finger))
     owner = np.argmin(part_distance, axis=1)
     chain = np.argmin(dist, axis=1)
     for c, finger in enumerate(CHAINS):

@@ -14,22 +14,22 @@ The skin is the zero set of a signed distance field built on the rest skeleton:
 The mesh is extracted with marching cubes on a ~1 mm grid (the field is
 evaluated exactly only in a narrow band around the surface), decimated by
 quadric error to a little above MANO's resolution, then remeshed adaptively
-(:mod:`.remesh`) to ~1.5K well-shaped faces, finer on the fingers than on the
-palm, with every vertex projected onto the zero set.
+(:mod:`obman_gen.geometry.meshing`) to ~1.5K well-shaped faces, finer on the
+fingers than on the palm, with every vertex projected onto the zero set.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Callable
 
-import fast_simplification
 import numpy as np
 import trimesh
 from scipy.ndimage import map_coordinates
-from skimage.measure import marching_cubes
+
+from obman_gen.geometry.meshing import (closed_genus0, decimate_closed, flip_edges, iso_surface, project_onto, relax,
+                                        remesh, split_to_count, unit_rows)
 
 from . import sdf
-from .remesh import flip_edges, relax, remesh, split_to_count
 from .skeleton import FINGER_JOINTS, Skeleton
 
 #: Blend sizes (m).
@@ -243,14 +243,6 @@ def _grid_sdf(field: HandSDF, spacing: float, coarse: int = 4) -> tuple[np.ndarr
     return vals.reshape(n), lo
 
 
-def project_onto(field: HandSDF, v: np.ndarray, iters: int = 3) -> np.ndarray:
-    """Newton steps onto the zero set along the gradient."""
-    for _ in range(iters):
-        d, g = field.value_and_gradient(v)
-        v = v - (d / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
-    return v
-
-
 def density_scale(field: HandSDF, p: np.ndarray, finger_scale: float = 1.8) -> np.ndarray:
     """(N,) >= 1: how much finer than the palm the mesh should be at each point.
 
@@ -262,34 +254,6 @@ def density_scale(field: HandSDF, p: np.ndarray, finger_scale: float = 1.8) -> n
     d_finger = np.delete(d, [0, FINGER_JOINTS["thumb"][0]], axis=1).min(axis=1)
     fingerness = 1.0 / (1.0 + np.exp(np.clip((d_finger - d_palm) / 0.005, -50, 50)))
     return 1.0 + (finger_scale - 1.0) * fingerness
-
-
-def _clean(v: np.ndarray, f: np.ndarray) -> trimesh.Trimesh | None:
-    """The mesh if it is a closed, consistently wound, single-component 2-manifold of genus 0."""
-    mesh = trimesh.Trimesh(v, f, process=True)
-    mesh.remove_unreferenced_vertices()
-    ok = (mesh.is_watertight and mesh.is_winding_consistent and mesh.euler_number == 2
-          and len(mesh.split(only_watertight=False)) == 1)
-    return mesh if ok else None
-
-
-def _decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
-    """Quadric decimation to about ``target_faces``.
-
-    Quadric collapses now and then leave a folded pair of faces; the next nearby
-    target count is tried until the result is a clean closed manifold.
-    """
-    for attempt in range(40):
-        target = target_faces + (attempt + 1) // 2 * (2 if attempt % 2 else -2)
-        v, f = fast_simplification.simplify(mesh.vertices, mesh.faces, target_count=target)
-        clean = _clean(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64))
-        if clean is not None:
-            return clean
-    raise RuntimeError("quadric decimation kept producing a non-manifold hand mesh")
-
-
-def _unit_rows(x: np.ndarray) -> np.ndarray:
-    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-20)
 
 
 def extract_mesh(field: HandSDF, spacing: float = 0.001, target_faces: int = 1540,
@@ -305,19 +269,13 @@ def extract_mesh(field: HandSDF, spacing: float = 0.001, target_faces: int = 154
             exactly this many vertices (MANO's 778, so tools that hard-code it accept the hand);
             ``target_faces`` must leave the remeshed hand a little below it.
     """
-    vol, lo = _grid_sdf(field, spacing)
-    verts, faces, _, _ = marching_cubes(vol, level=0.0, spacing=(spacing,) * 3)
-    mesh = trimesh.Trimesh(verts + lo, faces, process=True)
-    mesh = max(mesh.split(only_watertight=False), key=lambda m: len(m.faces))
-    if mesh.volume < 0:
-        mesh.invert()
-    mesh = _decimate(mesh, int(1.3 * target_faces))
+    mesh = decimate_closed(iso_surface(*_grid_sdf(field, spacing), spacing), int(1.3 * target_faces))
     # Edge length so that equilateral triangles of the sizing field tile the area with
     # target_faces (0.975: calibrated, the remesher settles ~5% coarser than that).
     dens = density_scale(field, mesh.triangles_center, finger_scale)
     h0 = 0.975 * np.sqrt(np.sum(mesh.area_faces * dens**2) / (target_faces * np.sqrt(3.0) / 4.0))
     h = lambda p: h0 / density_scale(field, p, finger_scale)  # noqa: E731
-    normal = lambda p: _unit_rows(field.gradient(p))  # noqa: E731
+    normal = lambda p: unit_rows(field.gradient(p))  # noqa: E731
     project = lambda p: project_onto(field, p)  # noqa: E731
     v, f = remesh(mesh.vertices, mesh.faces, h, project, normal, iters=remesh_iters)
     if n_vertices is not None:
@@ -327,7 +285,7 @@ def extract_mesh(field: HandSDF, spacing: float = 0.001, target_faces: int = 154
         for _ in range(3):  # even out the split neighbourhoods; topology (the count) is unchanged
             f = flip_edges(v, f)
             v = project(relax(v, f, normal))
-    out = _clean(v, f)
+    out = closed_genus0(v, f)
     if out is None or (n_vertices is not None and len(out.vertices) != n_vertices):
         raise RuntimeError("remeshing broke the hand mesh's manifoldness")
     if out.volume < 0:

@@ -13,31 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-from obman_gen.data.errors import ObManSampleError
+from obman_gen.loader.errors import ObManSampleError
+from obman_gen.geometry.obj_io import read_obj
 from obman_gen.objects.surface import sample_surface
 from obman_gen.safe_pickle import safe_load
 
 
 def model_dir(objects_root: Path, class_id: str, sample_id: str) -> Path:
     return Path(objects_root) / class_id / sample_id / "models"
-
-
-def read_obj_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Minimal Wavefront OBJ reader: (N,3) float32 vertices, (M,3) int64 faces (polygons fanned,
-    negative indices resolved). Vertices are kept as written (no merging, no centring)."""
-    verts, faces = [], []
-    with open(path, "r", encoding="latin1") as fh:
-        for line in fh:
-            if line.startswith("v "):
-                verts.append(line.split()[1:4])
-            elif line.startswith("f "):
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-                n = len(verts)
-                idx = [i - 1 if i > 0 else n + i for i in idx]
-                faces.extend((idx[0], idx[j], idx[j + 1]) for j in range(1, len(idx) - 1))
-    v = np.asarray(verts, dtype=np.float32).reshape(-1, 3)
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    return v, f
 
 
 def filter_outliers(points: np.ndarray) -> np.ndarray:
@@ -87,7 +70,8 @@ class ObjectStore:
                 v = np.asarray(data["vertices"], dtype=np.float32).reshape(-1, 3)
                 f = np.asarray(data["faces"], dtype=np.int64).reshape(-1, 3)  # int64: upstream's int16 overflows
             else:
-                v, f = read_obj_mesh(obj)
+                v, f, _, _ = read_obj(obj)
+                v = v.astype(np.float32)
         except Exception as exc:
             raise ObManSampleError.at(index, path, f"unreadable object model ({type(exc).__name__}: {exc})") from exc
         if len(v) == 0 or (len(f) and (f.min() < 0 or f.max() >= len(v))):

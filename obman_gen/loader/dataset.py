@@ -24,14 +24,15 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from obman_gen.data import transforms as T
-from obman_gen.data.collate import collate_obman
-from obman_gen.data.errors import DatasetNotFoundError, ObManSampleError
-from obman_gen.data.index import MetaTable, list_file_ids, list_sample_ids
-from obman_gen.data.io import read_color, read_exr_channel
-from obman_gen.data.objects import ObjectStore
+from obman_gen.loader import transforms as T
+from obman_gen.loader.collate import collate_obman
+from obman_gen.loader.errors import DatasetNotFoundError, ObManSampleError
+from obman_gen.loader.index import MetaTable, list_file_ids, list_sample_ids
+from obman_gen.loader.io import read_color, read_exr_channel
+from obman_gen.loader.objects import ObjectStore
 from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
 from obman_gen.dataset.depth8 import decode_depth8
+from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS, hand_model_file
 
 MODES = {  # mode -> (image folder, segm/depth channel as cv2.imread returns it, EXR channel, depth-key prefix)
     "all": ("rgb", 0, "HO", ""),
@@ -41,8 +42,6 @@ MODES = {  # mode -> (image folder, segm/depth channel as cv2.imread returns it,
 CROPS = ("none", "hand", "object")
 #: ``fields=`` groups of obman-gen's added annotations -> the meta keys they read (docs/dataset_format.md).
 FIELDS = {"contacts": CONTACT_KEYS, "visibility": VISIBILITY_KEYS, "boxes": BOX_KEYS, "views": VIEW_KEYS}
-HAND_LABELS = {"right": (22, 24), "left": (21, 23)}  # palm, fingers (SMPL+H part ids)
-OBJ_LABEL = 100
 CV_FROM_BLENDER = np.array([1.0, -1.0, -1.0], np.float32)  # diag(1,-1,-1), as a per-column factor
 _CODES = np.arange(256, dtype=np.uint8)
 
@@ -51,21 +50,6 @@ def default_intrinsics(width: int, height: int) -> np.ndarray:
     """ObMan's K (focal 480 px, principal point at the centre for 256×256), scaled with the width."""
     f = 480.0 * width / 256.0
     return np.array([[f, 0, width / 2.0], [0, f, height / 2.0], [0, 0, 1]], np.float32)
-
-
-def hand_model_file(hand_model_dir: str | os.PathLike, side: str) -> Path:
-    """The hand model file of ``side`` in ``hand_model_dir`` (a dataset's ``hand_model/`` or a MANO
-    release folder): MANO_<SIDE>.pkl, models/MANO_<SIDE>.pkl, EMBEDDED_<SIDE>.pkl, or the licensed
-    file a ``MANO_<SIDE>.pkl.source.txt`` (written by obman-gen instead of copying MANO) points at."""
-    d = Path(hand_model_dir)
-    name = f"MANO_{side.upper()}.pkl"
-    for cand in (d / name, d / "models" / name, d / f"EMBEDDED_{side.upper()}.pkl"):
-        if cand.is_file():
-            return cand
-    ref = d / f"{name}.source.txt"
-    if ref.is_file():
-        return Path(ref.read_text().splitlines()[0].strip())
-    raise FileNotFoundError(f"{d}: no {name}, models/{name}, EMBEDDED_{side.upper()}.pkl or {name}.source.txt")
 
 
 def load_hand_faces(hand_model_dir: str | os.PathLike, side: str) -> tuple[np.ndarray, int]:
@@ -221,7 +205,7 @@ class ObManDataset(Dataset):
         if self.crop == "hand":
             center, scale = T.center_scale_from_points(meta["coords_2d"].astype(np.float64))
         elif self.crop == "object":
-            cs = T.center_scale_from_mask(segm3[..., 2] == OBJ_LABEL)
+            cs = T.center_scale_from_mask(segm3[..., 2] == LABEL_OBJECT)
             if cs is not None:  # no object pixels: keep the full frame
                 center, scale = cs
         scale = max(scale, 1.0)
@@ -282,9 +266,9 @@ class ObManDataset(Dataset):
         out: dict[str, Any] = {"image": torch.from_numpy(chw),
                                "K": torch.from_numpy(K), "index": sid}
         if segm is not None:
-            palm, fingers = HAND_LABELS[meta["side"]]
+            palm, fingers = SIDE_HAND_LABELS[meta["side"]]
             hand_mask = (segm == palm) | (segm == fingers)  # np.isin is ~5× slower here
-            obj_mask = segm == OBJ_LABEL
+            obj_mask = segm == LABEL_OBJECT
             if self.with_segm:
                 out["segm"] = torch.from_numpy(segm.astype(np.int64))
                 if self.mode != "obj":

@@ -226,7 +226,7 @@ def write_object(objects_root: Path, class_id: str, sample_id: str, style: str =
         write_object_model(Path(objects_root).parent, class_id, sample_id, v * 0.15, f, 0.15)
         return
     from obman_gen.objects.surface import sample_surface
-    from obman_gen.objects.mesh_io import write_obj
+    from obman_gen.geometry.obj_io import write_obj
 
     d = Path(objects_root) / class_id / sample_id / "models"
     write_obj(d / "model_normalized.obj", v, f)

@@ -1,22 +1,34 @@
-"""Adaptive isotropic remeshing of a closed triangle mesh onto an implicit surface.
+"""Triangle meshes of implicit surfaces: marching cubes, decimation, adaptive remeshing, and the
+helpers the embedded hand's and body's builders share.
 
-Botsch & Kobbelt (2004) style: split long edges, collapse short ones, flip edges
-toward valence 6, relax tangentially, project back onto the surface; "long" and
-"short" are relative to a sizing field ``h(x)`` (target edge length, m), so the
-fingers can be finer than the palm. Operations in one sweep act on disjoint
-neighbourhoods, so the adjacency computed at the start of a sweep stays valid.
-The mesh stays a closed, consistently oriented 2-manifold throughout.
+Surfaces are the zero set of a field negative inside (metres). A mesh is vertices ``(V,3)`` float
+(metres) and faces ``(F,3)`` int, counter-clockwise seen from outside. The pipeline:
+:func:`iso_surface` (marching cubes on a sampled grid, the largest component, outward), then
+:func:`decimate_closed` (quadric, to a face budget), then :func:`remesh` with every vertex
+projected onto the zero set (:func:`project_onto`), then :func:`closed_genus0` to check the result.
+
+Remeshing is Botsch & Kobbelt (2004) style: split long edges, collapse short ones, flip edges
+toward valence 6, relax tangentially, project back onto the surface; "long" and "short" are
+relative to a sizing field ``h(x)`` (target edge length, m), so the fingers can be finer than the
+palm. Operations in one sweep act on disjoint neighbourhoods, so the adjacency computed at the
+start of a sweep stays valid. The mesh stays a closed, consistently oriented 2-manifold throughout.
+
+trimesh, scikit-image and fast_simplification are imported where used: they are the builders'
+(``obman-gen hand --rebuild``), not the base install's.
 """
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import trimesh
 
 Points = np.ndarray  # (N,3)
 
 
-def _edges(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def edge_faces(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique undirected edges (E,2) (sorted pairs) and, per edge, its two faces (E,2)."""
     he = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     face_of = np.tile(np.arange(len(f)), 3)
@@ -56,7 +68,7 @@ def _oriented(tri: np.ndarray, a: int, b: int) -> bool:
 def split_long_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray]) -> tuple[Points, np.ndarray]:
     """Split every edge longer than 4/3 of the target length at its midpoint (repeated sweeps)."""
     for _ in range(8):
-        edges, ef = _edges(f)
+        edges, ef = edge_faces(f)
         length = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
         target = h(0.5 * (v[edges[:, 0]] + v[edges[:, 1]]))
         long = np.flatnonzero(length > 4.0 / 3.0 * target)
@@ -82,7 +94,7 @@ def split_to_count(v: Points, f: np.ndarray, n_vertices: int, h: Callable[[Point
     if n_vertices < len(v):
         raise ValueError(f"mesh already has {len(v)} vertices, more than {n_vertices}")
     while len(v) < n_vertices:
-        edges, ef = _edges(f)
+        edges, ef = edge_faces(f)
         ratio = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1) / h(0.5 * (v[edges[:, 0]] + v[edges[:, 1]]))
         order = np.argsort(-ratio, kind="stable")
         used = np.zeros(len(f), bool)
@@ -127,7 +139,7 @@ def collapse_short_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndar
     surface), leaves a vertex of valence < 4, creates an edge longer than 4/3
     of the target, or flips/tilts a surrounding face by more than ~60 degrees.
     """
-    edges, ef = _edges(f)
+    edges, ef = edge_faces(f)
     length = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1)
     target = h(0.5 * (v[edges[:, 0]] + v[edges[:, 1]]))
     short = np.flatnonzero(length < 0.8 * target)
@@ -182,7 +194,7 @@ def collapse_short_edges(v: Points, f: np.ndarray, h: Callable[[Points], np.ndar
 
 def flip_edges(v: Points, f: np.ndarray) -> np.ndarray:
     """Flip edges that bring the four vertices involved closer to valence 6 (one sweep)."""
-    edges, ef = _edges(f)
+    edges, ef = edge_faces(f)
     val = np.bincount(edges.ravel(), minlength=len(v))
     fn = _normals(v, f)
     existing = set(map(tuple, edges.tolist()))
@@ -247,8 +259,13 @@ def relax(v: Points, f: np.ndarray, normal: Callable[[Points], np.ndarray], step
 
 
 def remesh(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray], project: Callable[[Points], Points],
-           normal: Callable[[Points], np.ndarray], iters: int = 8) -> tuple[Points, np.ndarray]:
+           normal: Callable[[Points], np.ndarray], iters: int = 8, relax_steps: int = 2,
+           flip_every: int = 1) -> tuple[Points, np.ndarray]:
     """Remesh (v, f) toward edge lengths ``h(x)`` with vertices on the surface ``project`` maps onto.
+
+    Each sweep splits long edges, collapses short ones, flips edges (on every ``flip_every``-th
+    sweep and the last: at a body's face count the flips' per-edge Python loop dominates) and
+    relaxes ``relax_steps`` times, projecting back after each step.
 
     Args:
         h: target edge length at points (N,3) -> (N,) metres.
@@ -256,11 +273,91 @@ def remesh(v: Points, f: np.ndarray, h: Callable[[Points], np.ndarray], project:
         normal: points (N,3) -> unit outward normals (N,3).
     """
     v = project(v)
-    for _ in range(iters):
+    for it in range(iters):
         v, f = split_long_edges(v, f, h)
         v = project(v)
         v, f = collapse_short_edges(v, f, h)
-        f = flip_edges(v, f)
-        for _ in range(2):
+        if it % flip_every == 0 or it == iters - 1:
+            f = flip_edges(v, f)
+        for _ in range(relax_steps):
             v = project(relax(v, f, normal))
     return v, f
+
+
+class ImplicitSurface(Protocol):
+    """A field negative inside, positive outside (m), whose zero set is the surface."""
+
+    def value_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) values and (N,3) gradients at points (N,3)."""
+
+
+def unit_rows(x: np.ndarray) -> np.ndarray:
+    """(N,3) rows scaled to unit length (zero rows stay zero)."""
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-20)
+
+
+def project_onto(field: ImplicitSurface, v: Points, iters: int = 3) -> Points:
+    """(N,3) points moved onto the field's zero set by ``iters`` Newton steps along the gradient."""
+    for _ in range(iters):
+        d, g = field.value_and_gradient(v)
+        v = v - (d / np.maximum(np.sum(g * g, axis=1), 1e-12))[:, None] * g
+    return v
+
+
+def iso_surface(values: np.ndarray, origin: np.ndarray, spacing: float) -> "trimesh.Trimesh":
+    """The zero level set of a field sampled on a grid (node (i,j,k) at ``origin + spacing * (i,j,k)``,
+    m; values negative inside), by marching cubes: its largest connected component, oriented outward."""
+    import trimesh
+    from skimage.measure import marching_cubes
+
+    verts, faces, _, _ = marching_cubes(values, level=0.0, spacing=(spacing,) * 3)
+    mesh = trimesh.Trimesh(verts + origin, faces, process=True)
+    mesh = max(mesh.split(only_watertight=False), key=lambda m: len(m.faces))
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+def closed_genus0(v: Points, f: np.ndarray) -> "trimesh.Trimesh | None":
+    """The mesh (merged, unreferenced vertices dropped) if it is a closed, consistently wound,
+    single-component 2-manifold of genus 0; else None."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(v, f, process=True)
+    mesh.remove_unreferenced_vertices()
+    ok = (mesh.is_watertight and mesh.is_winding_consistent and mesh.euler_number == 2
+          and len(mesh.split(only_watertight=False)) == 1)
+    return mesh if ok else None
+
+
+def decimate_closed(mesh: "trimesh.Trimesh", target_faces: int) -> "trimesh.Trimesh":
+    """Quadric decimation of a closed genus-0 mesh to about ``target_faces``.
+
+    Quadric collapses now and then leave a folded pair of faces; the next nearby
+    target count is tried until the result is a clean closed manifold.
+    """
+    import fast_simplification
+
+    for attempt in range(40):
+        target = target_faces + (attempt + 1) // 2 * (2 if attempt % 2 else -2)
+        v, f = fast_simplification.simplify(mesh.vertices, mesh.faces, target_count=target)
+        clean = closed_genus0(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64))
+        if clean is not None:
+            return clean
+    raise RuntimeError("quadric decimation kept producing a non-manifold mesh")
+
+
+def project_polyline(v: Points, pts: np.ndarray, arc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (V,) m of points ``v`` (V,3) to the polyline through ``pts`` (K,3), and the arc length
+    (V,) of the closest point, interpolated from the nodes' ``arc`` (K,) (the first closest segment wins)."""
+    best_d = np.full(len(v), np.inf)
+    best_s = np.zeros(len(v))
+    for k in range(len(pts) - 1):
+        a, b = pts[k], pts[k + 1]
+        ab = b - a
+        t = np.clip((v - a) @ ab / (ab @ ab), 0.0, 1.0)
+        d = np.linalg.norm(v - (a + t[:, None] * ab), axis=1)
+        better = d < best_d
+        best_d = np.where(better, d, best_d)
+        best_s = np.where(better, arc[k] + t * (arc[k + 1] - arc[k]), best_s)
+    return best_d, best_s

@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from obman_gen.data.errors import ObManSampleError
+from obman_gen.loader.errors import ObManSampleError
 
 _JPEG_EOI = b"\xff\xd9"
 _PNG_SIG, _PNG_IEND = b"\x89PNG\r\n\x1a\n", b"IEND\xaeB`\x82"
