@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from obman_gen.body.body_file import embedded_body
 from obman_gen.scene import MaterialSpec, MeshSpec
 from obman_gen.seeding import derive_rng
+from obman_gen.textures.color import srgb_to_linear
 
 
 class BodyCoversCamera(Exception):
@@ -133,12 +134,6 @@ class BodyPlacer:
                         uv=self.body.vt, face_uv=self.body.ft)
         return spec, {"body_pose": pose.astype(np.float32), "body_root_rot": root_rot.astype(np.float32),
                       "body_root_trans": root_trans.astype(np.float32), "body_tex": tex_ids}
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB floats -> linear (Blender's Base Color is linear; textures are sRGB)."""
-    c = np.asarray(c, float)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def mean_skin(texture: np.ndarray | None, fallback: tuple[float, float, float]) -> np.ndarray:

@@ -32,6 +32,7 @@ import numpy as np
 import bpy
 
 from obman_gen.scene import HIDDEN_IN_VIEW, ROLES, VIEWS, SceneDescription
+from obman_gen.textures.color import srgb_to_linear
 
 from .blender_scene import configure_device, create_scene, set_camera
 from .exr import read_passes
@@ -53,11 +54,8 @@ class RenderedView:
     render_seconds: float  # wall time inside bpy.ops.render.render
 
 
-def srgb_to_linear(x: np.ndarray) -> np.ndarray:
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
-
-
 def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    """Linear [0,1] -> sRGB [0,1], clipped first (a render's highlights exceed 1)."""
     x = np.clip(x, 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 

@@ -205,7 +205,8 @@ class SceneSampler:
         bg, bg_path, bg_errors = self.backgrounds.sample(rng, self.split, self.camera.width, self.camera.height)
         placed = None
         if self.body is not None:
-            from render.body_scene import mean_skin, srgb_to_linear
+            from obman_gen.textures.color import srgb_to_linear
+            from render.body_scene import mean_skin
 
             skin = mean_skin(None, hand_mats[0].base_color) if face_rgb is None else srgb_to_linear(face_rgb)
             placed = self.body.place(rng, pose_cam, trans_cam, skin, hand_joints_cam=to_cam(out.joints[0]),

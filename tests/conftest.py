@@ -51,3 +51,9 @@ def planned_objects(tmp_path_factory, hand_model):
     lib_ids = [json.loads(x)["id"] for x in (man / "objects.jsonl").read_text().splitlines()[1:]][:2]
     plan_manifest(man / "objects.jsonl", man / "grasps", 0, ids=lib_ids, params=tiny_planner())
     return root
+
+
+@pytest.fixture(scope="session")
+def planned(planned_objects):
+    """The render tests' name for :func:`planned_objects`."""
+    return planned_objects

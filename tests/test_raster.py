@@ -74,7 +74,7 @@ def test_clear_rejection_only_beyond_the_margin_and_in_the_filters_order():
 def test_raster_masks_match_cycles_material_index(planned_objects, tmp_path):
     """Hand, object (HO and O views) and body masks of real sampled scenes (body on) at 256², IoU >= 0.98."""
     pytest.importorskip("bpy")
-    from test_render_pipeline import _cfg
+    from tiny_pipeline import shard_cfg as _cfg
 
     from obman_gen.seeding import derive_rng, derive_seed
     from render.body_scene import BodyCoversCamera

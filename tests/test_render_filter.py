@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("bpy")
 
-from test_render_pipeline import _cfg, planned  # noqa: E402,F401  (planned: the shared fixture)
+from tiny_pipeline import shard_cfg as _cfg  # noqa: E402
 
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
@@ -41,13 +41,13 @@ def _spied(cfg):
     return r, calls
 
 
-def _size_cfg(planned, out, extra=()):  # noqa: F811
+def _size_cfg(planned, out, extra=()):
     return _cfg(planned, out, n=4, extra=(f"render.width={SIZE}", f"render.height={SIZE}",
                                            f"render.min_hand_pixels={MIN_PIX}", f"render.min_obj_pixels={MIN_PIX}",
                                            *extra))
 
 
-def test_default_thresholds_filter_and_resample(planned, tmp_path):  # noqa: F811
+def test_default_thresholds_filter_and_resample(planned, tmp_path):
     out = tmp_path / "ds"
     cfg = _size_cfg(planned, out)
     assert cfg.render.min_obj_visibility == 0.4  # the default, scale-free
@@ -94,7 +94,7 @@ def test_default_thresholds_filter_and_resample(planned, tmp_path):  # noqa: F81
 
 
 @pytest.mark.parametrize("prepass", [False, True])
-def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path, prepass):  # noqa: F811
+def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path, prepass):
     from render.sample import RejectedAll
 
     out = tmp_path / "ds"
@@ -112,7 +112,7 @@ def test_gives_up_after_max_attempts_with_the_early_check(planned, tmp_path, pre
     assert not sample_paths(out, "train", 0)["meta"].exists()
 
 
-def test_prepass_keeps_the_same_attempts_and_files(planned, tmp_path):  # noqa: F811
+def test_prepass_keeps_the_same_attempts_and_files(planned, tmp_path):
     """The same seed gives the same dataset with the pre-pass and prefetching on (the shard runner
     samples the next index while Cycles renders) and both off (one index after the other): kept
     attempts, rejection reasons, meta and label files; only where each rejection was decided differs."""
@@ -149,7 +149,7 @@ def test_prepass_keeps_the_same_attempts_and_files(planned, tmp_path):  # noqa: 
     assert rec["rejections_by"].get("raster", 0) == s_on.rejected_by["raster"]
 
 
-def test_shard_reports_a_sample_that_gives_up(planned, tmp_path):  # noqa: F811
+def test_shard_reports_a_sample_that_gives_up(planned, tmp_path):
     """Through the shard runner: the sample is reported as failed, the shard left incomplete."""
     import json
 
@@ -165,7 +165,7 @@ def test_shard_reports_a_sample_that_gives_up(planned, tmp_path):  # noqa: F811
     assert not (out / "shards" / "shard_0000.json").exists()
 
 
-def test_scene_rotation_is_uniform_and_the_hand_root_on_the_axis(planned, tmp_path):  # noqa: F811
+def test_scene_rotation_is_uniform_and_the_hand_root_on_the_axis(planned, tmp_path):
     """The sampler (no render): the scene's rotation is uniform over SO(3) -- its mean matrix is 0
     (a rotation about fixed axes, or none, is not) and the hand root sits on the optical axis at
     0.5-0.8 m, with the depth spread over that range."""

@@ -7,7 +7,6 @@ import os
 import shutil
 import signal
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -16,25 +15,10 @@ import pytest
 from obman_gen.dataset.layout import sample_paths
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.dataset.writer import read_meta
-from tiny_pipeline import render_cfg
+from tiny_pipeline import render_shard0 as _render
+from tiny_pipeline import shard_cfg as _cfg
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
-
-
-@pytest.fixture(scope="module")
-def planned(planned_objects):
-    """A manifest with two train objects and their planned grasps (planned once per session)."""
-    return planned_objects
-
-
-def _cfg(root: Path, out: Path, n: int = 3, extra: tuple[str, ...] = ()):
-    return render_cfg(root / "manifests", out, n_train=n, extra=extra)
-
-
-def _render(cfg, in_process=True):
-    from render.shard import render_shard
-
-    return render_shard(cfg, 0, progress=False, in_process=in_process)
 
 
 def test_shard_renders_valid_obman_samples(planned, tmp_path, hand_model):

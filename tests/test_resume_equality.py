@@ -19,7 +19,7 @@ import pytest
 
 pytest.importorskip("bpy")
 
-from test_render_pipeline import _cfg, planned  # noqa: E402,F401  (planned: the shared fixture)
+from tiny_pipeline import shard_cfg as _cfg  # noqa: E402
 from tiny_pipeline import TINY_RENDER  # noqa: E402
 
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
@@ -67,7 +67,7 @@ def _assert_same_samples(a: Path, b: Path, n: int) -> float:
 
 
 @pytest.fixture(scope="module")
-def reference(planned, tmp_path_factory) -> Path:  # noqa: F811
+def reference(planned, tmp_path_factory) -> Path:
     """The reference: never interrupted, shards of 2 rendered last-first, in this process."""
     from render.shard import render_shard
 
@@ -86,7 +86,7 @@ def reference(planned, tmp_path_factory) -> Path:  # noqa: F811
     return ref
 
 
-def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, reference, tmp_path):  # noqa: F811
+def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, reference, tmp_path):
     out = tmp_path / "killed"
     sets = [f"paths.manifests_dir={json.dumps(str(planned / 'manifests'))}", f"paths.out_dir={json.dumps(str(out))}",
             f"render.n_train={N}", "render.n_val=0", "render.n_test=0", f"render.shard_size={N}", *TINY_RENDER,
@@ -122,7 +122,7 @@ def test_killed_and_resumed_shard_equals_an_uninterrupted_run(planned, reference
     print(f"largest JPEG difference: {worst} grey levels")
 
 
-def test_ray_workers_render_the_same_samples(planned, reference, tmp_path):  # noqa: F811
+def test_ray_workers_render_the_same_samples(planned, reference, tmp_path):
     """The same samples rendered as Ray tasks (a local Ray instance, two workers, shards of 2, one
     Cycles thread each) as in this process: annotations bit-exact, JPEGs within RGB_TOL."""
     pytest.importorskip("ray")

@@ -17,7 +17,8 @@ import trimesh
 
 pytest.importorskip("smplx")
 
-from test_render_pipeline import _cfg, _render, planned  # noqa: E402,F401  (planned: the shared fixture)
+from tiny_pipeline import render_shard0 as _render  # noqa: E402
+from tiny_pipeline import shard_cfg as _cfg  # noqa: E402
 
 from grasp_planner.grasp_file import grasp_path, read_grasp_file  # noqa: E402
 from obman_gen.body.smplh import SJ, SMPLHFileError, hand_joint_correspondence, load_smplh, procrustes  # noqa: E402
@@ -53,7 +54,7 @@ def _smplh_cfg(root: Path, out: Path, smplh_dir: Path, n: int = N, extra: tuple[
 
 
 @pytest.fixture(scope="module")
-def rendered(planned, smplh_dir, tmp_path_factory):  # noqa: F811
+def rendered(planned, smplh_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("smplh_render") / "ds"
     summary = _render(_smplh_cfg(planned, out, smplh_dir))
     return out, summary
@@ -123,7 +124,7 @@ def test_segmentation_comes_from_the_smplh_mesh(rendered, smplh_body):
         assert foot[np.isin(h, [22, 24])].mean() > 0.95
 
 
-def test_object_is_carried_by_the_procrustes_fit(rendered, planned, smplh_body, hand_model):  # noqa: F811
+def test_object_is_carried_by_the_procrustes_fit(rendered, planned, smplh_body, hand_model):
     out, _ = rendered
     from obman_gen.objects.library import ObjectLibrary
 
@@ -184,7 +185,7 @@ def test_meta_hand_projects_onto_the_rendered_hand(rendered):
         assert on_hand.mean() > 0.5 and (on_hand | hidden).mean() > 0.97, (on_hand.mean(), (on_hand | hidden).mean())
 
 
-def _sampler(planned, smplh_dir, z_range, mocap=None):  # noqa: F811
+def _sampler(planned, smplh_dir, z_range, mocap=None):
     from obman_gen.backgrounds import library_from_config
     from obman_gen.hand import load_hand_model
     from obman_gen.objects.library import ObjectLibrary
@@ -198,7 +199,7 @@ def _sampler(planned, smplh_dir, z_range, mocap=None):  # noqa: F811
                         mocap=mocap)
 
 
-def test_scenes_hold_smplh_not_the_mano_mesh_and_reject_bodies_near_the_camera(planned, smplh_dir,  # noqa: F811
+def test_scenes_hold_smplh_not_the_mano_mesh_and_reject_bodies_near_the_camera(planned, smplh_dir,
                                                                                 tmp_path):
     from obman_gen.body.mocap import split_of
     from render.body_scene import BodyCoversCamera
@@ -227,7 +228,7 @@ def test_scenes_hold_smplh_not_the_mano_mesh_and_reject_bodies_near_the_camera(p
             near.sample(np.random.default_rng(seed), seed)
 
 
-def test_missing_or_garbled_smplh_file_is_named_with_the_fix(planned, tmp_path):  # noqa: F811
+def test_missing_or_garbled_smplh_file_is_named_with_the_fix(planned, tmp_path):
     from render.shard import render_shard
 
     with pytest.raises(SMPLHFileError) as e:

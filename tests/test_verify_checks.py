@@ -16,7 +16,8 @@ import pytest
 
 pytest.importorskip("bpy")
 
-from test_render_pipeline import _cfg, _render, planned  # noqa: E402,F401  (planned: the shared fixture)
+from tiny_pipeline import render_shard0 as _render  # noqa: E402
+from tiny_pipeline import shard_cfg as _cfg  # noqa: E402
 
 from obman_gen.checksums import sha256_file  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
@@ -30,7 +31,7 @@ SIZE = 48
 
 
 @pytest.fixture(scope="module")
-def rendered(planned, tmp_path_factory, hand_model):  # noqa: F811
+def rendered(planned, tmp_path_factory, hand_model):
     out = tmp_path_factory.mktemp("verify") / "ds"
     s = _render(_cfg(planned, out, n=N, extra=(f"render.width={SIZE}", f"render.height={SIZE}")))
     assert s.rendered == N

@@ -27,3 +27,15 @@ def render_cfg(manifests: Path, out: Path, n_train: int, n_val: int = 0, n_test:
         f"paths.manifests_dir={json.dumps(str(manifests))}", f"paths.out_dir={json.dumps(str(out))}",
         f"render.n_train={n_train}", f"render.n_val={n_val}", f"render.n_test={n_test}",
         f"render.shard_size={shard_size or n_train}", *TINY_RENDER, *extra])
+
+
+def shard_cfg(root: Path, out: Path, n: int = 3, extra: tuple[str, ...] = ()):
+    """The tiny render config of ``n`` train samples of the ``planned_objects`` tree ``root`` into ``out``."""
+    return render_cfg(root / "manifests", out, n_train=n, extra=extra)
+
+
+def render_shard0(cfg, in_process: bool = True):
+    """Render shard 0 of ``cfg`` without a progress bar; its ShardSummary."""
+    from render.shard import render_shard
+
+    return render_shard(cfg, 0, progress=False, in_process=in_process)

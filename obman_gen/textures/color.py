@@ -30,6 +30,7 @@ def to_uint8(rgb: np.ndarray) -> np.ndarray:
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """sRGB floats in [0,1] -> linear (Blender's Base Color and Cycles' output are linear)."""
     c = np.asarray(c, dtype=np.float64)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
