@@ -82,12 +82,9 @@ class Prepared:
 class SampleRenderer:
     """Everything one worker needs for one split: hand, objects, grasps, backgrounds, engine."""
 
-    def __init__(self, cfg: Config, split: str):
-        from render.scheduler import import_bpy
-
-        import_bpy(cfg.render.threads)  # before render.engine imports it: no spare threads spinning
-        from render.engine import BlenderEngine
-
+    def __init__(self, cfg: Config, split: str, engine: Any = None):
+        """``engine``: what realises scenes (``render(scene, views, resync)`` and ``close()``); default
+        a :class:`render.engine.BlenderEngine` of the config's render settings."""
         self.cfg, self.split = cfg, split
         r = cfg.render
         self.out = Path(cfg.paths.out_dir)
@@ -102,8 +99,15 @@ class SampleRenderer:
                                     r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None,
                                     mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None,
                                     smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
-        self.engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
-                                    device=r.device, threads=r.threads)
+        if engine is None:
+            from render.scheduler import import_bpy
+
+            import_bpy(r.threads)  # before render.engine imports it: no spare threads spinning
+            from render.engine import BlenderEngine
+
+            engine = BlenderEngine(width=r.width, height=r.height, samples=r.cycles_samples, denoise=r.denoise,
+                                   device=r.device, threads=r.threads)
+        self.engine = engine
         self._sampler_lock = threading.Lock()
         self._pool: ThreadPoolExecutor | None = None
         self._written: Future | None = None  # the last sample's files being written

@@ -46,3 +46,12 @@ def worker_pids(marker: bytes, parent: int, exclude: bytes = b"resource_tracker"
     return sorted(pid for pid in below
                   if pid != os.getpid() and marker in table[pid][1] and exclude not in table[pid][1]
                   and (not direct or table[pid][0] == parent))
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is neither a zombie nor dead."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")

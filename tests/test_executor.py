@@ -13,18 +13,14 @@ from pathlib import Path
 
 import pytest
 
+from procs import alive
+
 import executor_tasks as et
 from obman_gen.executor import Event, Executor, SetupFailed, Task, WorkerDied
 
 pytestmark = pytest.mark.timeout(300)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state not in ("Z", "X")
 
 
 def test_results_come_back_for_every_task():
@@ -168,10 +164,10 @@ def test_an_error_of_the_driver_stops_the_workers(tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         Executor(et.hang, jobs=2).run([Task(k, (str(tmp_path),)) for k in range(2)], on_event)
-    assert pids and not any(_alive(p) for p in pids)
+    assert pids and not any(alive(p) for p in pids)
 
 
-def test_killing_the_driver_leaves_no_worker_alive(tmp_path):
+def test_killing_the_driver_leaves_no_workeralive(tmp_path):
     """SIGKILL of a driver process (its parent's death is all a worker sees): its workers exit."""
     from procs import worker_pids
 
@@ -185,19 +181,19 @@ def test_killing_the_driver_leaves_no_worker_alive(tmp_path):
         while time.time() < deadline and len(list(tmp_path.glob("worker_*.pid"))) < 2:
             time.sleep(0.05)
         workers = worker_pids(b"multiprocessing", parent=driver.pid)
-        assert len(workers) == 2 and all(_alive(w) for w in workers), workers
+        assert len(workers) == 2 and all(alive(w) for w in workers), workers
         os.kill(driver.pid, signal.SIGKILL)
         driver.wait()
         deadline = time.time() + 10
-        while time.time() < deadline and any(_alive(w) for w in workers):
+        while time.time() < deadline and any(alive(w) for w in workers):
             time.sleep(0.05)
-        assert not any(_alive(w) for w in workers), "a worker outlived its driver"
+        assert not any(alive(w) for w in workers), "a worker outlived its driver"
         ticks = {f: f.read_text() for f in tmp_path.glob("worker_*.tick")}
         time.sleep(0.5)
         assert ticks == {f: f.read_text() for f in tmp_path.glob("worker_*.tick")}  # no work behind a rerun's back
     finally:
         for w in workers:
-            if _alive(w):
+            if alive(w):
                 os.kill(w, signal.SIGKILL)
         if driver.poll() is None:
             os.killpg(driver.pid, signal.SIGKILL)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from procs import alive
+
 from obman_gen.config import load_config
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.dataset.plan import plan_from_config
@@ -170,12 +172,6 @@ def _done(out: Path, i: int) -> bool:
 
 
 # ------------------------------------------------------------------------------------ processes
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state not in ("Z", "X")
 
 
 def _n_done(out: Path) -> int:
@@ -205,16 +201,16 @@ def test_kill_9_of_render_takes_its_worker_with_it(planned, tmp_path):
         os.kill(proc.pid, signal.SIGKILL)  # the parent alone, as a scheduler or the OOM killer does
         proc.wait()
         deadline = time.time() + 10
-        while time.time() < deadline and any(_alive(w) for w in workers):
+        while time.time() < deadline and any(alive(w) for w in workers):
             time.sleep(0.1)
-        assert not any(_alive(w) for w in workers), "the worker outlived its parent"
+        assert not any(alive(w) for w in workers), "the worker outlived its parent"
         done = _n_done(out)
         assert done < n
         time.sleep(2)
         assert _n_done(out) == done  # nothing more is written behind a rerun's back
     finally:
         for w in workers:
-            if _alive(w):
+            if alive(w):
                 os.kill(w, signal.SIGKILL)
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)

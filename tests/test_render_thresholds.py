@@ -27,7 +27,6 @@ import dataclasses
 import hashlib
 import json
 import re
-import threading
 from collections import Counter
 from pathlib import Path
 
@@ -53,40 +52,21 @@ def _cfg(planned, out: Path, n: int = 8, shard_size: int | None = None, extra: t
     return render_cfg(planned / "manifests", out, n_train=n, shard_size=shard_size, extra=extra)
 
 
+class _NoEngine:
+    """An engine that renders nothing (the scripted ``_filtered`` below stands in for Cycles)."""
+
+    def close(self) -> None:
+        pass
+
+
 class _NoBlender(SampleRenderer):
     """SampleRenderer without Blender: its sampler built as ``SampleRenderer.__init__`` builds it,
     no engine. ``sampled``: the seed of every sampler call, in order. ``_filtered`` gives the
     verdicts in ``script`` (one per call, None = passes; an empty script passes), recording the
     scenes it was given; ``_write`` records what would be written."""
 
-    def __init__(self, cfg, split: str = "train"):  # SampleRenderer.__init__ without bpy and the engine
-        from obman_gen.backgrounds import library_from_config
-        from obman_gen.hand import load_hand_model
-        from obman_gen.objects.library import ObjectLibrary
-        from render.sampling import GraspIndex, SceneSampler
-
-        self.cfg, self.split = cfg, split
-        r = cfg.render
-        self.out = Path(cfg.paths.out_dir)
-        self.model = load_hand_model(cfg.hand.side, mano_dir=cfg.paths.mano_dir or None)
-        manifests = Path(cfg.paths.manifests_dir)
-        self.lib = ObjectLibrary(manifests / "objects.jsonl")
-        self.grasps = GraspIndex(self.lib, manifests / "grasps", self.model, split)
-        scale = r.width / 256.0
-        self.camera = Camera(width=r.width, height=r.height, focal=480.0 * scale, cx=r.width / 2, cy=r.height / 2)
-        self.sampler = SceneSampler(self.model, self.lib, self.grasps, library_from_config(cfg), split,
-                                    self.camera, (r.z_min, r.z_max), cfg.paths.hand_textures_dir or None,
-                                    r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None,
-                                    mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None,
-                                    smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
-        self.engine = None  # nothing here renders
-        self._sampler_lock = threading.Lock()
-        self._pool = None
-        self._written = None
-        self._ahead = None
-        self._scene = None
-        self._no_scene = None
-        self._object_files = {}
+    def __init__(self, cfg, split: str = "train"):
+        super().__init__(cfg, split, engine=_NoEngine())
         self.sampled: list[int] = []
         real = self.sampler.sample
 
