@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from obman_gen.config import load_config
-from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
+from obman_gen.dataset.layout import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
 from obman_gen.dataset.layout import sample_paths
 from obman_gen.dataset.verify import verify_dataset
 from obman_gen.dataset.writer import read_meta

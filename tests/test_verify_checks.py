@@ -44,7 +44,7 @@ def rendered(planned, tmp_path_factory, hand_model):
 def ds(rendered, tmp_path) -> Path:
     """A copy without obman-gen's added annotations (whose own checks, tested in
     test_annotations_render.py, would also see most tampers here: a changed label moves a box)."""
-    from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
+    from obman_gen.dataset.layout import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
 
     dst = tmp_path / "ds"
     shutil.copytree(rendered, dst)

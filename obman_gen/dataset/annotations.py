@@ -14,10 +14,6 @@ from obman_gen.dataset.boxes import sample_boxes
 from obman_gen.dataset.contacts import contact_maps
 from obman_gen.dataset.keypoint_visibility import OUT_OF_FRAME, keypoint_visibility
 
-CONTACT_KEYS = ("hand_obj_dist", "hand_contact", "obj_points_hand_dist")
-VISIBILITY_KEYS = ("keypoint_visibility", "keypoint_in_frame")
-BOX_KEYS = ("hand_box", "obj_box", "obj_box_amodal")
-VIEW_KEYS = ("scene_id", "view_index", "views_per_scene", "world_to_cam")
 
 
 def posed(points: np.ndarray, affine: np.ndarray) -> np.ndarray:

@@ -57,6 +57,18 @@ def object_dir(root: str | Path, class_id: str, sample_id: str) -> Path:
     return Path(root) / "objects" / class_id / sample_id / "models"
 
 
+#: Meta keys every consumer relies on (checked by ``obman-gen verify``).
+REQUIRED_META_KEYS: tuple[str, ...] = (
+    "coords_2d", "coords_3d", "verts_3d", "side", "hand_pose", "pca_pose", "class_id", "sample_id",
+    "affine_transform", "obj_scale", "depth_min", "depth_max", "hand_depth_min", "hand_depth_max",
+    "obj_depth_min", "obj_depth_max",
+)
+#: obman-gen's added meta keys, by annotation (docs/dataset_format.md, "Added annotations").
+CONTACT_KEYS = ("hand_obj_dist", "hand_contact", "obj_points_hand_dist")
+VISIBILITY_KEYS = ("keypoint_visibility", "keypoint_in_frame")
+BOX_KEYS = ("hand_box", "obj_box", "obj_box_amodal")
+VIEW_KEYS = ("scene_id", "view_index", "views_per_scene", "world_to_cam")
+
 #: A dataset's folder of the hand model files it was rendered with.
 HAND_MODEL_DIR = "hand_model"
 

@@ -11,12 +11,6 @@ from obman_gen import __version__
 from obman_gen.hand.model import HandModel
 from obman_gen.scene import Camera
 
-#: Keys every consumer relies on (checked by ``obman-gen verify``).
-REQUIRED_META_KEYS = (
-    "coords_2d", "coords_3d", "verts_3d", "side", "hand_pose", "pca_pose", "class_id", "sample_id",
-    "affine_transform", "obj_scale", "depth_min", "depth_max", "hand_depth_min", "hand_depth_max",
-    "obj_depth_min", "obj_depth_max",
-)
 
 
 def flat_pca(model: HandModel, finger_pose: np.ndarray) -> np.ndarray:

@@ -32,9 +32,9 @@ import numpy as np
 from obman_gen.checksums import sha256_file
 from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences
 from obman_gen.dataset.depth8 import decode_depth8
-from obman_gen.dataset.layout import (ALLOWED_LABELS, HAND_LABELS, HAND_MODEL_DIR, KEYPOINT_ORDER, LABEL_OBJECT,
-                                      SPLITS, hand_model_file, hand_model_source, sample_paths)
-from obman_gen.dataset.meta import REQUIRED_META_KEYS
+from obman_gen.dataset.layout import (ALLOWED_LABELS, BOX_KEYS, CONTACT_KEYS, HAND_LABELS, HAND_MODEL_DIR,
+                                      KEYPOINT_ORDER, LABEL_OBJECT, REQUIRED_META_KEYS, SPLITS, VISIBILITY_KEYS,
+                                      hand_model_file, hand_model_source, sample_paths)
 from obman_gen.dataset.writer import read_meta
 from obman_gen.safe_pickle import safe_load
 
@@ -290,7 +290,7 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
                             depth_ho: np.ndarray | None, obj_v: np.ndarray, obj_f: np.ndarray, hand=None) -> list[str]:
     """obman-gen's added keys (docs/dataset_format.md, "Added annotations") against the files they
     derive from; keys a sample lacks (an older or original ObMan dataset) are not checked."""
-    from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VISIBILITY_KEYS, image_annotations, posed
+    from obman_gen.dataset.annotations import image_annotations, posed
     from obman_gen.dataset.contacts import CONTACT_THRESHOLD_M
     from obman_gen.geometry.distance import signed_distance
 

@@ -30,9 +30,9 @@ from obman_gen.loader.errors import DatasetNotFoundError, ObManSampleError
 from obman_gen.loader.index import MetaTable, list_file_ids, list_sample_ids
 from obman_gen.loader.io import read_color, read_exr_channel
 from obman_gen.loader.objects import ObjectStore
-from obman_gen.dataset.annotations import BOX_KEYS, CONTACT_KEYS, VIEW_KEYS, VISIBILITY_KEYS
 from obman_gen.dataset.depth8 import decode_depth8
-from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS, hand_model_file
+from obman_gen.dataset.layout import (BOX_KEYS, CONTACT_KEYS, LABEL_OBJECT, SIDE_HAND_LABELS, VIEW_KEYS,
+                                      VISIBILITY_KEYS, hand_model_file)
 
 MODES = {  # mode -> (image folder, segm/depth channel as cv2.imread returns it, EXR channel, depth-key prefix)
     "all": ("rgb", 0, "HO", ""),

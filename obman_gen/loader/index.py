@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from obman_gen.loader.errors import ObManSampleError
-from obman_gen.dataset.meta import REQUIRED_META_KEYS
+from obman_gen.dataset.layout import REQUIRED_META_KEYS
 from obman_gen.safe_pickle import safe_load
 
 _META_NAME = re.compile(r"^(\d+)\.pkl$")
