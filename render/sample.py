@@ -1,4 +1,5 @@
-"""Render one sample index: sample a scene, render HO/O/H, filter, write — retrying with the
+"""Render one sample index: sample a scene, render HO/O/H, filter, hand it to the writer
+(:mod:`render.write`) — retrying with the
 next attempt seed until the sample passes the visibility filter.
 
 Before Cycles, each attempt goes through the rasterised pre-pass (:mod:`render.prepass`): one
@@ -22,16 +23,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 
 from obman_gen.backgrounds import library_from_config
 from obman_gen.config import Config
-from obman_gen.dataset.annotations import contact_annotations, image_annotations
 from obman_gen.dataset.layout import sample_paths
-from obman_gen.dataset.meta import build_meta
-from obman_gen.dataset.writer import encode_sample_files, read_meta, write_object_model, write_sample
+from obman_gen.dataset.writer import read_meta
 from obman_gen.hand import load_hand_model
-from obman_gen.objects.categories import dataset_class_id
 from obman_gen.objects.library import ObjectLibrary
 from obman_gen.scene import Camera
 from obman_gen.seeding import derive_rng, derive_seed
@@ -39,13 +36,7 @@ from render.body_scene import BodyCoversCamera
 from render.filters import hand_pixels, visibility
 from render.prepass import clear_rejection, predict
 from render.sampling import GraspIndex, SceneSampler
-
-
-def object_sample_id(object_id: str, record: dict) -> str:
-    """ShapeNet objects keep their model id; procedural ones get 'procedural-<category>-<n>'."""
-    if record.get("source") == "shapenet":
-        return object_id.split("/")[-1]
-    return object_id.replace("/", "-")
+from render.write import SampleWriter
 
 
 class RejectedAll(RuntimeError):
@@ -99,6 +90,8 @@ class SampleRenderer:
                                     r.texture_size, body=r.body, cache_dir=cfg.paths.cache_dir or None,
                                     mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None,
                                     smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
+        self.writer = SampleWriter(self.out, split, self.model, self.camera, self.lib, self.sampler.load_mesh, cfg.seed,
+                                   r.jpeg_quality, r.views_per_scene)
         if engine is None:
             from render.scheduler import import_bpy
 
@@ -114,7 +107,6 @@ class SampleRenderer:
         self._ahead: tuple[int, Future] | None = None  # (index, its attempts being prepared)
         self._scene: tuple[int, int, int, Any] | None = None  # (scene id, attempt, seed, SampledScene) last accepted
         self._no_scene: tuple[int, str] | None = None  # (scene id, why) of the last scene no attempt passed
-        self._object_files: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def close(self) -> None:
         if self._written is not None:
@@ -305,51 +297,14 @@ class SampleRenderer:
         raise RejectedAll(f"sample {index} (view {view} of scene {scene_id}): all {r.max_attempts} camera attempts "
                           f"rejected ({', '.join(x['reason'] for x in rejected[-5:])} ...)")
 
-    def _object_model(self, obj_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(vertices, faces, surface points) of a written object model, as the dataset stores them."""
-        from obman_gen.safe_pickle import safe_load
-
-        key = str(obj_path)
-        if key not in self._object_files:
-            model = safe_load(obj_path.with_suffix(".pkl"))
-            pts = safe_load(obj_path.parent / "surface_points.pkl")
-            self._object_files[key] = (np.asarray(model["vertices"]), np.asarray(model["faces"]), np.asarray(pts))
-        return self._object_files[key]
-
-    def _object_context(self, s) -> tuple[dict, str, str, float, Path]:
-        """(record, sample id, class id, obj_scale, model path) of a sampled scene's object; its
-        ``model_normalized`` files are written the first time (idempotent)."""
-        object_id = s.annotations["object_id"]
-        rec = self.lib.record(object_id)
-        sample_id = object_sample_id(object_id, rec)
-        mesh = self.sampler.load_mesh(object_id)  # the sampler's cached copy: no second OBJ parse
-        # ShapeNet convention for the dataset's model_normalized: unit bounding-box diagonal
-        # (ShapeNet models keep their own normalised coordinates, scale = the manifest's factor).
-        obj_scale = float(rec["scale"]) if rec.get("source") == "shapenet" else float(np.linalg.norm(mesh.extents))
-        class_id = dataset_class_id(rec)
-        obj_path = write_object_model(self.out, class_id, sample_id, mesh.vertices, mesh.faces, obj_scale,
-                                      mesh.metadata.get("vt"), mesh.metadata.get("ft"), seed=self.cfg.seed)
-        return rec, sample_id, class_id, obj_scale, obj_path
-
-    def _meta(self, s, context: tuple) -> dict[str, Any]:
-        """ObMan's geometric meta keys of a sampled scene (obman_gen.dataset.meta.build_meta), without
-        the depth ranges and the provenance, which :meth:`_write_files` adds after them."""
-        a = s.annotations
-        _, sample_id, class_id, obj_scale, obj_path = context
-        return build_meta(
-            model=self.model, camera=self.camera, verts=s.hand_verts, keypoints=s.hand_keypoints,
-            hand_pose=a["hand_pose_cam"], hand_trans=a["hand_trans_cam"], obj_to_cam=s.obj_transform,
-            obj_scale=obj_scale, class_id=class_id, sample_id=sample_id,
-            obj_path=str(obj_path.relative_to(self.out)), depth_ranges={}, grasp=a["grasp"], extras={})
-
     def _annotate(self, views: dict, vis, s, scene_id: int, view: int,
                   view_attempt: int | None) -> tuple[tuple, dict, Future]:
         """Build an accepted scene's meta and start its added annotations on a background thread:
         they need the HO and O views only, so they are computed while Cycles renders H. Returns the
-        object context (:meth:`_object_context`), the meta and the annotations' future."""
-        context = self._object_context(s)
-        meta = self._meta(s, context)
-        return context, meta, self._background().submit(self._added_annotations, meta, context[4], views,
+        object context (:meth:`SampleWriter.object_context`), the meta and the annotations' future."""
+        context = self.writer.object_context(s)
+        meta = self.writer.meta(s, context)
+        return context, meta, self._background().submit(self.writer.annotations, meta, context[4], views,
                                                         scene_id, view, view_attempt, s.obj_transform)
 
     def _write(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
@@ -358,44 +313,5 @@ class SampleRenderer:
         written (its error, if any, stays its own: :class:`PendingSample`)."""
         if self._written is not None:
             wait([self._written])
-        self._written = self._background().submit(self._write_files, index, attempt, seed, s, views, vis,
+        self._written = self._background().submit(self.writer.write, index, attempt, seed, s, views, vis,
                                                   rejected, pending)
-
-    def _write_files(self, index: int, attempt: int, seed: int, s, views, vis, rejected,
-                     pending: tuple[tuple, dict, Future]) -> None:
-        """Write an accepted sample: its files, its meta (from :meth:`_annotate`) completed with the
-        depth ranges, the provenance and the added annotations."""
-        a = s.annotations
-        context, geometry, annotations = pending
-        rec = context[0]
-        files, ranges = encode_sample_files(views, self.cfg.render.jpeg_quality)
-        # build_meta's key order: its own keys, the depth ranges, then the extras
-        meta = {**geometry, **{k: float(v) for k, v in ranges.items()}, **{
-            "obj_texture": a["obj_texture"], "hand_texture": a["hand_texture"],
-            "body_tex": None,
-            "bg_path": a["bg_path"], "sh_coeffs": a["sh_coeffs"],
-            "obj_visibility_ratio": vis.ratio, "z": a["z"], "trans": s.obj_transform[:3, 3].copy(),
-            "pose": a["hand_pose_cam"].astype(np.float32),
-            "object_id": a["object_id"], "grasp_index": a["grasp_index"], "category": rec["category"],
-            "split": self.split, "sample_index": index, "attempt": attempt, "seed": seed,
-            "base_seed": self.cfg.seed, "rejected_attempts": rejected, "hand_pixels": vis.hand_pixels,
-            "obj_pixels": vis.obj_pixels_o, "background_errors": a["bg_errors"],
-            # the body's keys last: in SMPL+H mode `pose` / `trans` are SMPL+H's (as upstream)
-            **a["body_meta"],
-        }}
-        meta.update(annotations.result())
-        write_sample(self.out, self.split, index, files, meta)
-
-    def _added_annotations(self, meta: dict, obj_path: Path, views, scene_id: int, view: int,
-                           view_attempt: int | None, obj_transform: np.ndarray) -> dict[str, Any]:
-        """What obman-gen adds to ObMan's keys (docs/dataset_format.md), from the stored values."""
-        verts, faces, pts = self._object_model(obj_path)
-        depth = np.where(np.isfinite(views["HO"].depth), views["HO"].depth, 0.0).astype(np.float32)  # as the EXR
-        extra = {**contact_annotations(meta, self.model.faces, verts, faces, pts),
-                 **image_annotations(meta, depth, views["HO"].labels, views["O"].labels, self.model.faces),
-                 "scene_id": int(scene_id), "view_index": int(view),
-                 "views_per_scene": int(self.cfg.render.views_per_scene),
-                 "world_to_cam": np.asarray(obj_transform, np.float64)}
-        if view_attempt is not None:
-            extra["view_attempt"] = int(view_attempt)
-        return extra
