@@ -1,6 +1,6 @@
 """Render one sample index: sample a scene, render HO/O/H, filter, hand it to the writer
-(:mod:`render.write`) — retrying with the
-next attempt seed until the sample passes the visibility filter.
+(:mod:`render.write`), retrying with the next attempt seed until the sample passes the
+visibility filter.
 
 Before Cycles, each attempt goes through the rasterised pre-pass (:mod:`render.prepass`): one
 that clearly fails the filter is rejected without a render. The next index's attempts are
