@@ -142,11 +142,11 @@ def test_a_sample_written_in_the_background_fails_alone_and_the_next_is_written(
     that fails is its own sample's failure (not the next one's), and the next sample is written."""
     import threading
 
-    import render.sample as sample_mod
+    import render.write as write_mod
     from render.shard import render_shard
 
     out = tmp_path / "ds"
-    real, threads = sample_mod.write_sample, []
+    real, threads = write_mod.write_sample, []
 
     def write_sample(root, split, index, files, meta):
         threads.append(threading.current_thread() is threading.main_thread())
@@ -154,7 +154,7 @@ def test_a_sample_written_in_the_background_fails_alone_and_the_next_is_written(
             raise OSError(errno.EIO, "injected write error", str(root))
         return real(root, split, index, files, meta)
 
-    monkeypatch.setattr(sample_mod, "write_sample", write_sample)
+    monkeypatch.setattr(write_mod, "write_sample", write_sample)
     s = render_shard(_cfg(planned, out, n=3), 0, progress=False, in_process=True)
     assert s.failed == [0] and s.rendered == 2, s
     assert threads == [False, False, False]  # never on the rendering (main) thread
