@@ -159,7 +159,7 @@ def test_a_sample_written_in_the_background_fails_alone_and_the_next_is_written(
     assert s.failed == [0] and s.rendered == 2, s
     assert threads == [False, False, False]  # never on the rendering (main) thread
     assert not _done(out, 0) and _done(out, 1) and _done(out, 2)
-    monkeypatch.setattr(sample_mod, "write_sample", real)
+    monkeypatch.setattr(write_mod, "write_sample", real)
     rerun = render_shard(_cfg(planned, out, n=3), 0, progress=False, in_process=True)  # renders the failed one
     assert rerun.rendered == 1 and rerun.resumed == 2 and not rerun.failed
     assert verify_dataset(out).ok
