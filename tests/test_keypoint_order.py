@@ -35,3 +35,20 @@ def test_keypoints_follow_the_anatomy(side, hand_model, left_hand_model):
         out_from_wrist = [np.linalg.norm(p - row["wrist"]) for p in chain]
         assert np.all(np.diff(out_from_wrist) > 0.005), (finger, out_from_wrist)
         np.testing.assert_array_equal(row[f"{finger}_tip"], model.v_template[model.tip_vertex_ids[finger]])
+
+
+def test_verify_takes_the_tips_the_sample_names(hand_model):
+    """A sample's fingertips are the convention its meta records; an original ObMan meta (no
+    ``tip_convention``) on real MANO used ObMan's ids; the embedded hand uses its own."""
+    import dataclasses
+
+    from obman_gen.dataset.verify import sample_tip_ids
+    from obman_gen.hand.schema import MANO_TIP_IDS_MANOPTH, MANO_TIP_IDS_OBMAN, MANO_TIP_IDS_SMPLX
+
+    assert sample_tip_ids(hand_model, {"tip_convention": "embedded"}) == hand_model.tip_vertex_ids
+    mano = dataclasses.replace(hand_model, source="mano", tip_convention="manopth",
+                               tip_vertex_ids=dict(MANO_TIP_IDS_MANOPTH))
+    assert sample_tip_ids(mano, {}) == MANO_TIP_IDS_OBMAN
+    assert sample_tip_ids(mano, {"tip_convention": "manopth"}) == MANO_TIP_IDS_MANOPTH
+    assert sample_tip_ids(mano, {"tip_convention": "smplx"}) == MANO_TIP_IDS_SMPLX
+    assert sample_tip_ids(mano, {"tip_convention": "obman"})["thumb"] == 744

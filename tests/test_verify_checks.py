@@ -410,3 +410,13 @@ def test_swapped_rgb_is_caught_by_the_record(ds):
     probs = verify_dataset(ds).problems
     assert sorted(probs) == sorted(f"shards/shard_0000.json: train/rgb/{i:08d}.jpg of sample train/{i:08d} missing "
                                    f"or changed since the shard completed" for i in (0, 1)), probs
+
+
+def test_a_hand_model_that_is_not_here_is_named_with_the_fix(ds):
+    """A dataset whose hand_model/ names a licensed MANO file this machine lacks: each sample says
+    which file and how to point at it (its other checks still run), nothing crashes."""
+    (ds / "hand_model" / "EMBEDDED_RIGHT.pkl").unlink()
+    (ds / "hand_model" / "MANO_RIGHT.pkl.source.txt").write_text("/nowhere/MANO_RIGHT.pkl\nsha256 0\n")
+    probs = verify_dataset(ds).problems
+    named = [p for p in probs if "/nowhere/MANO_RIGHT.pkl (named there) is not on this machine" in p]
+    assert len(named) == N and all("paths.mano_dir" in p for p in named), probs

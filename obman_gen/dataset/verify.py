@@ -209,14 +209,29 @@ def _hand_faces(root: Path, side: str, hand=None) -> np.ndarray:
     return np.asarray(model.faces, np.int64)
 
 
-def keypoints_by_name(hand, verts: np.ndarray, joints: np.ndarray) -> np.ndarray:
+def sample_tip_ids(hand, meta: dict[str, Any]) -> dict[str, int]:
+    """The fingertip vertex ids a sample's keypoints were taken at: the convention its meta names
+    (``tip_convention``: 'manopth', 'smplx', 'obman'), else the hand model's own. A meta without the
+    key on a 778-vertex MANO hand is the original ObMan generator's, which used ObMan's ids."""
+    from obman_gen.hand.schema import MANO_TIP_IDS_OBMAN, MANO_TIP_IDS_SMPLX, mano_tip_ids
+
+    convention = meta.get("tip_convention")
+    if convention is None and hand.source == "mano" and hand.n_verts == 778:
+        convention = "obman"
+    known = {"manopth": mano_tip_ids(hand.side), "smplx": MANO_TIP_IDS_SMPLX, "obman": MANO_TIP_IDS_OBMAN}
+    return dict(known[convention]) if convention in known and hand.n_verts == 778 else dict(hand.tip_vertex_ids)
+
+
+def keypoints_by_name(hand, verts: np.ndarray, joints: np.ndarray, tips: dict[str, int] | None = None) -> np.ndarray:
     """(21,3) the keypoints of the layout's :data:`KEYPOINT_ORDER` looked up by name in one posed
-    hand: joints (16,3) in the model's ``joint_names`` order, tips the model's tip vertices of
-    ``verts`` (V,3). Independent of the hand model's own keypoint table, which it checks."""
+    hand: joints (16,3) in the model's ``joint_names`` order, tips the vertices ``tips`` (finger ->
+    vertex id; default the model's own) of ``verts`` (V,3). Independent of the hand model's own
+    keypoint table, which it checks."""
+    tips = hand.tip_vertex_ids if tips is None else tips
     rows = []
     for name in KEYPOINT_ORDER:
         if name.endswith("_tip"):
-            rows.append(verts[hand.tip_vertex_ids[name.removesuffix("_tip")]])
+            rows.append(verts[tips[name.removesuffix("_tip")]])
         else:
             rows.append(joints[list(hand.joint_names).index(name)])
     return np.stack(rows)
@@ -232,7 +247,7 @@ def check_hand_pose(where: str, meta: dict[str, Any], hand) -> list[str]:
     e = np.abs(out.verts[0] - np.asarray(meta["verts_3d"], np.float64)).max()
     if e > HAND_TOL_M:
         probs.append(f"{where}: hand_pose/shape/hand_trans reproduce verts_3d only to {e * 1e3:.2f} mm")
-    want = keypoints_by_name(hand, out.verts[0], out.joints[0])
+    want = keypoints_by_name(hand, out.verts[0], out.joints[0], sample_tip_ids(hand, meta))
     err = np.abs(want - np.asarray(meta["coords_3d"], np.float64)).max(axis=1)
     bad = np.flatnonzero(err > HAND_TOL_M)
     if len(bad):
@@ -496,7 +511,12 @@ def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expec
     probs += check_depth_encoding(where, meta, depth, segm, exr)
     model_hand = _sample_hand(root, str(meta["side"]), hand)
     if model_hand is None:
-        probs.append(f"{where}: no {meta['side']} hand model in {root / HAND_MODEL_DIR} to check hand_pose against")
+        try:
+            missing = f"{hand_model_file(root / HAND_MODEL_DIR, str(meta['side']))} (named there) is not on this machine"
+        except FileNotFoundError:
+            missing = "has no file of that side"
+        probs.append(f"{where}: {root / HAND_MODEL_DIR} {missing}: no {meta['side']} hand model to check hand_pose "
+                     f"against; point paths.mano_dir at the MANO release (or pass the hand to verify)")
     else:
         probs += check_hand_pose(where, meta, model_hand)
     obj_pkl = root / Path(meta["obj_path"]).with_suffix(".pkl")
@@ -515,8 +535,9 @@ def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expec
         hand_v = None if meta.get("body_model") == "smplh" else np.asarray(meta["verts_3d"], np.float64)
         probs += check_depth_geometry(where, exr, segm, K, hand_v, np.asarray(model_hand.faces, np.int64), obj_cam,
                                       obj_f)
-    probs += check_added_annotations(root, where, meta, segm[..., 0], segm[..., 2],
-                                     None if exr is None else exr["HO"], v, obj_f, hand)
+    if model_hand is not None:  # the added annotations are checked against the hand's mesh
+        probs += check_added_annotations(root, where, meta, segm[..., 0], segm[..., 2],
+                                         None if exr is None else exr["HO"], v, obj_f, model_hand)
     return probs
 
 
