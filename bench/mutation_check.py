@@ -117,6 +117,9 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("verify-depth-geometry-10x", "obman_gen/dataset/verify.py",
              "DEPTH_GEOMETRY_TOL_M = 0.5e-3", "DEPTH_GEOMETRY_TOL_M = 5e-3",
              ("tests/test_verify_checks.py",), "the depth-against-geometry tolerance loosened 10x"),
+    Mutation("original-obman-tips", "obman_gen/dataset/verify.py",
+             '        convention = "obman"', '        convention = "manopth"',
+             ("tests/test_keypoint_order.py",), "original ObMan metas checked against manopth's fingertips"),
     # ---- the added annotations
     Mutation("contact-threshold-2x", "obman_gen/dataset/contacts.py",
              "CONTACT_THRESHOLD_M = 0.002", "CONTACT_THRESHOLD_M = 0.004",
