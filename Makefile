@@ -28,12 +28,14 @@ apt:
 	  else echo "warning: bpy needs these Debian packages:$$missing (run as root: apt-get install$$missing)"; fi; \
 	fi
 
-$(STAMP): pyproject.toml
+# The generator's stack needs Python 3.11 (bpy 5.0.1 and pybullet 3.2.7 have wheels there, not on 3.12+);
+# constraints.txt narrows pyproject's ranges to this machine's CPU torch and bpy's numpy<2.
+$(STAMP): pyproject.toml constraints.txt
 	@$(MAKE) --no-print-directory apt
-	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; obman-gen needs Python 3.11 (bpy 5.0.1 has no other wheel)"; exit 1; }
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; the generator needs Python 3.11 (bpy 5.0.1 and pybullet 3.2.7 have no wheels for 3.12+); the loader alone installs on 3.10+: pip install obman-gen"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[all,test,fast]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[all,test,fast]'
 	touch $(STAMP)
 
 demo: setup

@@ -11,7 +11,6 @@ the value and what is allowed, before any stage writes anything.
 from __future__ import annotations
 
 import os
-import tomllib
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
@@ -20,6 +19,7 @@ from annotated_types import Ge, Gt, Le, Lt, MinLen
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
+from obman_gen import toml
 from obman_gen.errors import UserError
 from obman_gen.objects.categories import CATEGORIES, DEFAULT_CATEGORIES
 
@@ -300,8 +300,8 @@ def apply_overrides(obj: Config, data: dict[str, Any], source: str) -> None:
 
 def _toml_value(raw: str) -> Any:
     try:
-        return tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+        return toml.loads(f"v = {raw}")["v"]
+    except toml.TOMLDecodeError:
         return raw  # a bare word: the string itself
 
 
@@ -341,8 +341,8 @@ def load_config(path: str | os.PathLike | None = None, overrides: list[str] | tu
         if not p.is_file():
             raise ConfigError(f"{p}: config file not found")
         try:
-            data = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            data = toml.loads(p.read_text())
+        except (toml.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{p}: invalid TOML ({exc})") from None
         layers.append((str(p), data))
     layers += [(f"--set {ov}", parse_override(ov)) for ov in overrides]

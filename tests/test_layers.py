@@ -25,7 +25,7 @@ PACKAGES = ("obman_gen", "grasp_planner", "render")
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("obman_gen", "obman_gen.errors", "obman_gen.seeding", "obman_gen.atomic", "obman_gen.locks",
               "obman_gen.config", "obman_gen.geometry", "obman_gen.safe_pickle", "obman_gen.spatial",
-              "obman_gen.extras", "obman_gen.orphans", "obman_gen.executor", "obman_gen.checksums",
+              "obman_gen.extras", "obman_gen.orphans", "obman_gen.executor", "obman_gen.checksums", "obman_gen.toml",
               # configuration's own tables: the object categories and the schema of a mesh-folder source
               "obman_gen.objects.categories", "obman_gen.objects.sources",
               # the on-disk contract (paths, keypoint order, labels): every layer reads it
@@ -203,9 +203,12 @@ def test_nothing_imports_the_cli():
     assert not violations()["CLI imported"]
 
 
-def test_the_loader_loads_no_generator_package():
-    code = ("import sys, obman_gen.data, obman_gen.loader, obman_gen.dataset.verify; "
-            f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({GENERATOR_PACKAGES!r})))")
+def test_the_loader_loads_no_generator_package_nor_torch():
+    """The base install's readers (numpy reader, verify, report, the CLI's parser) import neither the
+    generators' packages nor torch; ``ObManDataset`` imports torch when it is asked for."""
+    code = ("import sys, obman_gen.data, obman_gen.loader, obman_gen.dataset.verify, obman_gen.viz.report, "
+            "obman_gen.cli; obman_gen.cli.build_parser(); "
+            f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({GENERATOR_PACKAGES + ('torch',)!r})))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]", out
 

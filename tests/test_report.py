@@ -1,18 +1,30 @@
 """``obman-gen report``: the page's structure on a fabricated dataset (every image it references
-exists beside it and decodes; the sections are there; absent meta keys are named, not plotted)."""
+exists beside it and decodes or parses; the sections are there; absent meta keys are named, not
+plotted), the charts' bars are the data, and the report needs neither matplotlib nor torch."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from collections import Counter
 from html.parser import HTMLParser
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
 from obman_gen.atomic import write_pickle
 from obman_gen.cli import main
 from obman_gen.dataset.fabricate import fabricate_dataset
 from obman_gen.safe_pickle import safe_load
+from obman_gen.viz.report import HIST_BINS, bar_chart_svg, histogram_svg, write_report
+
+SVG = "{http://www.w3.org/2000/svg}"
+ROOT = Path(__file__).resolve().parents[1]
+#: hand_pixels of the fabricated metas: uneven on purpose, so a misplaced or mis-scaled bar shows.
+HAND_PIXELS = {"train": [900, 900, 900, 1000, 1300], "val": [1300, 1150]}
 
 
 class _Page(HTMLParser):
@@ -30,6 +42,25 @@ class _Page(HTMLParser):
             self.links.append(a.get("href") or a.get("src"))
 
 
+def _svg(path_or_text: Path | str) -> ET.Element:
+    """The parsed SVG (raises on malformed XML), checked to be a sized, self-describing SVG root."""
+    root = ET.parse(path_or_text).getroot() if isinstance(path_or_text, Path) else \
+        ET.fromstring(path_or_text.encode("utf-8"))
+    assert root.tag == f"{SVG}svg"
+    assert len(root.get("viewBox", "").split()) == 4 and root.get("width") and root.get("height")
+    assert root.find(f"{SVG}title") is not None
+    return root
+
+
+def _bars(root: ET.Element, split: str | None = None) -> list[ET.Element]:
+    return [r for r in root.iter(f"{SVG}rect") if r.get("class") == "bar"
+            and (split is None or r.get("data-split") == split)]
+
+
+def _texts(root: ET.Element) -> list[str]:
+    return ["".join(t.itertext()) for t in root.iter(f"{SVG}text")]
+
+
 @pytest.fixture(scope="module")
 def ds(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("report") / "ds"
@@ -39,12 +70,21 @@ def ds(tmp_path_factory) -> Path:
     # The renderer's provenance keys (docs/dataset_format.md) on the train metas.
     for k, meta_path in enumerate(sorted((root / "train" / "meta").glob("*.pkl"))):
         meta = safe_load(meta_path)
-        meta.update(hand_pixels=900 + 100 * k, obj_pixels=1500 - 50 * k, obj_visibility_ratio=0.5 + 0.1 * k,
+        meta.update(hand_pixels=HAND_PIXELS["train"][k], obj_pixels=1500 - 50 * k, obj_visibility_ratio=0.5 + 0.1 * k,
                     bg_path=f"backgrounds/bg_{k % 2}.jpg",
                     rejected_attempts=[{"attempt": a, "reason": "hand_pixels" if a else "obj_visibility"}
                                        for a in range(k % 3)])
         write_pickle(meta_path, meta)
+    for k, meta_path in enumerate(sorted((root / "val" / "meta").glob("*.pkl"))):
+        meta = safe_load(meta_path)
+        meta.update(hand_pixels=HAND_PIXELS["val"][k])
+        write_pickle(meta_path, meta)
     return root
+
+
+@pytest.fixture(scope="module")
+def report(ds, tmp_path_factory) -> Path:
+    return write_report(ds, tmp_path_factory.mktemp("rep"), n_samples=2).parent
 
 
 def test_report_page_structure(ds, tmp_path, capsys):
@@ -52,23 +92,116 @@ def test_report_page_structure(ds, tmp_path, capsys):
     assert main(["report", str(ds), "--out", str(out), "--samples", "4", "--json"]) == 0
     page = Path(json.loads(capsys.readouterr().out)["page"])
     assert page == out / "index.html"
-    text = page.read_text()
+    text = page.read_text(encoding="utf-8")
     p = _Page()
     p.feed(text)
     assert {"counts", "distributions", "samples", "card", "skin"} <= p.ids
     assert not p.links  # self-contained: no external stylesheet or script
     assert len([s for s in p.images if s.startswith("sample_")]) == 4
-    assert {"dist_grasp_epsilon.png", "dist_grasp_volume.png", "dist_grasp_quality.png",
-            "dist_camera_distance.png", "dist_hand_pixels.png", "dist_obj_pixels.png", "dist_obj_visibility_ratio.png",
-            "dist_rejected_count.png", "bars_bg_path.png", "bars_rejected_attempts.png"} <= set(p.images)
+    assert {"dist_grasp_epsilon.svg", "dist_grasp_volume.svg", "dist_grasp_quality.svg",
+            "dist_camera_distance.svg", "dist_hand_pixels.svg", "dist_obj_pixels.svg", "dist_obj_visibility_ratio.svg",
+            "dist_rejected_count.svg", "bars_bg_path.svg", "bars_rejected_attempts.svg"} <= set(p.images)
     for src in p.images:
-        img = cv2.imread(str(out / src), cv2.IMREAD_COLOR)
-        assert img is not None and img.size, src
+        if src.endswith(".svg"):
+            svg = _svg(out / src)
+            assert _bars(svg), src  # every chart drawn is of something
+            assert not [e for e in svg.iter() if e.get("href") or e.get("{http://www.w3.org/1999/xlink}href")]
+        else:
+            img = cv2.imread(str(out / src), cv2.IMREAD_COLOR)
+            assert img is not None and img.size, src
     panel = cv2.imread(str(out / next(s for s in p.images if s.startswith("sample_"))))
     assert panel.shape[1] == 4 * panel.shape[0]  # RGB, keypoints, segmentation, depth
     assert "Not in this dataset's meta: hand_texture" in text.replace("&#x27;", "'")  # named, not plotted
+    assert not (out / "bars_hand_texture.svg").exists()
     assert "&quot;base_seed&quot;: 7" in text  # the card
     assert ">5<" in text and ">2<" in text  # split totals
+
+
+def test_histogram_bars_are_the_data(report):
+    svg = _svg(report / "dist_hand_pixels.svg")
+    pooled = np.concatenate([np.asarray(v, float) for v in HAND_PIXELS.values()])
+    edges = np.histogram_bin_edges(pooled, bins=HIST_BINS)  # one set of bins for every split
+    tallest = max(np.histogram(v, bins=edges)[0].max() for v in HAND_PIXELS.values())
+    unit = None
+    for split, values in HAND_PIXELS.items():
+        expected = np.histogram(values, bins=edges)[0]
+        assert expected.sum() == len(values)
+        bars = _bars(svg, split)
+        assert len(bars) == HIST_BINS
+        x = np.array([float(b.get("x")) for b in bars])
+        w = np.array([float(b.get("width")) for b in bars])
+        h = np.array([float(b.get("height")) for b in bars])
+        y = np.array([float(b.get("y")) for b in bars])
+        assert np.all(np.diff(x) > 0) and np.allclose(x[:-1] + w[:-1], x[1:], atol=0.02)  # in bin order, adjacent
+        unit = unit or h.max() / tallest  # px per count, the same for every split
+        np.testing.assert_allclose(h, expected * unit, atol=0.02)
+        np.testing.assert_allclose(y + h, (y + h)[0], atol=0.02)  # standing on one baseline
+    assert [b.get("x") for b in _bars(svg, "val")] == [b.get("x") for b in _bars(svg, "train")]  # shared bins
+    texts = _texts(svg)
+    assert "train (n=5)" in texts and "val (n=2)" in texts  # legend
+    assert "hand pixels (HO)" in texts and "px" in texts  # title, unit
+    assert {"900", "1000", "1100", "1200", "1300"} <= set(texts)  # x tick labels
+    assert {"0", "3"} <= set(texts)  # y tick labels: up to the tallest count
+
+
+def test_bar_chart_bars_are_the_data(report):
+    svg = _svg(report / "bars_bg_path.svg")
+    widths = [float(b.get("width")) for b in _bars(svg)]
+    assert len(widths) == 2 and widths[0] / widths[1] == pytest.approx(3 / 2, abs=1e-3)  # bg_0: 3 samples, bg_1: 2
+    texts = _texts(svg)
+    assert texts.index("backgrounds/bg_0.jpg") < texts.index("backgrounds/bg_1.jpg")  # most common first
+    reasons = _svg(report / "bars_rejected_attempts.svg")
+    # k % 3 attempts for k = 0..4: attempt 0 (obj_visibility) 3 times, attempt 1 (hand_pixels) once.
+    widths = [float(b.get("width")) for b in _bars(reasons)]
+    assert len(widths) == 2 and widths[0] / widths[1] == pytest.approx(3, abs=1e-3)
+    assert _texts(reasons).index("obj_visibility") < _texts(reasons).index("hand_pixels")
+
+
+def test_bar_chart_top_labels_and_escaping():
+    long = "x" * 30 + "/0123456789/abcdefghij/<&>\"'.jpg"
+    counts = Counter({f"item{k:02d}": 100 - k for k in range(20)})
+    counts[long] = 200
+    svg = _svg(bar_chart_svg(counts, 'title <with> "quotes" & \x01 a control character'))
+    bars = _bars(svg)
+    assert len(bars) == 15  # the top 15
+    widths = [float(b.get("width")) for b in bars]
+    assert widths == sorted(widths, reverse=True) and widths[1] / widths[0] == pytest.approx(100 / 200, abs=1e-3)
+    texts = _texts(svg)
+    assert long[-40:] in texts and long not in texts  # the last 40 characters
+    assert "item14" not in texts and "item13" in texts
+    assert svg.find(f"{SVG}title").text == 'title <with> "quotes" &  a control character'
+
+
+def test_histogram_edge_cases():
+    one = _svg(histogram_svg({"train": np.full(4, 0.25), "val": np.zeros(0)}, "constant", "m"))
+    h = [float(b.get("height")) for b in _bars(one, "train")]
+    assert len(h) == HIST_BINS and sum(x > 0 for x in h) == 1  # numpy's ±0.5 range around one value
+    assert not _bars(one, "val") and "val (n=0)" not in _texts(one)  # an empty split is left out
+    assert not _bars(_svg(histogram_svg({}, "nothing", "")))
+
+
+def test_report_needs_neither_matplotlib_nor_torch(ds, tmp_path):
+    """`obman-gen report` runs in the base install: the command, and so the report module, with
+    matplotlib and torch unimportable (a None entry in sys.modules makes `import x` and `import x.y`
+    raise ImportError, whether or not the package is installed)."""
+    code = f"""
+import json, sys
+sys.modules["matplotlib"] = sys.modules["torch"] = None
+from obman_gen.cli import main
+rc = main(["report", {str(ds)!r}, "--out", {str(tmp_path / "rep")!r}, "--samples", "2"])
+loaded = sorted(m for m, v in sys.modules.items() if v is not None and m.split(".")[0] in ("matplotlib", "torch"))
+print(json.dumps({{"rc": rc, "report_loaded": "obman_gen.viz.report" in sys.modules, "loaded": loaded}}))
+"""
+    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout.strip().splitlines()[-1]) == {"rc": 0, "report_loaded": True, "loaded": []}, \
+        run.stderr
+    page = tmp_path / "rep" / "index.html"
+    p = _Page()
+    p.feed(page.read_text(encoding="utf-8"))
+    assert "dist_hand_pixels.svg" in p.images and len([s for s in p.images if s.startswith("sample_")]) == 2
+    for src in p.images:
+        assert (page.parent / src).is_file(), src
 
 
 def test_report_on_a_missing_dataset_is_one_line(tmp_path, capsys):

@@ -552,10 +552,10 @@ def _expected(root: Path, card: dict[str, Any] | None) -> Expected:
             exp.width, exp.height, exp.focal = int(cam["width"]), int(cam["height"]), float(cam["focal_px"])
         r = ((card.get("settings") or {}).get("render")) or {}
     if not r:
-        import tomllib
+        from obman_gen import toml
 
-        with contextlib.suppress(OSError, ValueError, tomllib.TOMLDecodeError):
-            r = tomllib.loads((root / "config.resolved.toml").read_text()).get("render", {})
+        with contextlib.suppress(OSError, ValueError, toml.TOMLDecodeError):
+            r = toml.loads((root / "config.resolved.toml").read_text()).get("render", {})
     with contextlib.suppress(TypeError, ValueError):
         exp.min_hand, exp.min_ratio = int(r.get("min_hand_pixels", 100)), float(r.get("min_obj_visibility", 0.4))
         exp.min_obj = int(r.get("min_obj_pixels", 100))

@@ -20,10 +20,11 @@ file's entry, or ``category``. This module only parses and checks the tables (no
 from __future__ import annotations
 
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from obman_gen import toml
 
 #: suffixes read through trimesh
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
@@ -60,8 +61,8 @@ def _read_mapping(path: Path, where: str) -> dict[str, str]:
         raise SourceError(f"{where}: categories file {path} not found; give a TOML or JSON file mapping "
                           f"relative mesh paths or stems to categories, or leave 'categories' empty")
     try:
-        data = json.loads(path.read_text()) if path.suffix == ".json" else tomllib.loads(path.read_text())
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        data = json.loads(path.read_text()) if path.suffix == ".json" else toml.loads(path.read_text())
+    except (json.JSONDecodeError, toml.TOMLDecodeError) as exc:
         raise SourceError(f"{where}: categories file {path} is not valid {path.suffix[1:].upper()} ({exc})") from exc
     if not isinstance(data, dict) or not all(isinstance(v, str) and v for v in data.values()):
         raise SourceError(f"{where}: categories file {path} must map each mesh to a non-empty category string")

@@ -1,32 +1,31 @@
-"""``obman-gen report DATASET``: one self-contained HTML page (plus PNGs beside it) describing
-a dataset: counts per split and category, distributions of the meta keys that exist, a grid
-of samples with keypoint / segmentation / depth overlays, and the dataset card.
+"""``obman-gen report DATASET``: one self-contained HTML page (plus SVG charts and PNG samples
+beside it) describing a dataset: counts per split and category, distributions of the meta keys
+that exist, a grid of samples with keypoint / segmentation / depth overlays, and the dataset card.
 
 Reads only the files of the ObMan layout (docs/dataset_format.md), so it works on any
-reader-compatible dataset; a key missing from every meta is listed, not plotted.
+reader-compatible dataset; a key missing from every meta is listed, not plotted. Needs only the
+base install: the charts are SVG written here, the samples come from the numpy reader.
 """
 from __future__ import annotations
 
 import html
 import json
 import logging
+import math
 import os
+import re
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import cv2
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # files only, no display
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from obman_gen.loader.dataset import ObManDataset  # noqa: E402
-from obman_gen.dataset.layout import LABEL_OBJECT  # noqa: E402
-from obman_gen.loader.index import list_sample_ids  # noqa: E402
-from obman_gen.dataset.layout import SPLITS  # noqa: E402
-from obman_gen.safe_pickle import safe_load  # noqa: E402
+from obman_gen.dataset.layout import LABEL_OBJECT, SPLITS
+from obman_gen.loader.index import list_sample_ids
+from obman_gen.loader.read import SampleReader
+from obman_gen.safe_pickle import safe_load
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +44,15 @@ MAX_METAS = 5000  # per split; larger splits are subsampled evenly (the page say
 #: Joint chains of the 21 ObMan keypoints (wrist, then thumb…pinky, 4 each).
 FINGERS = [[0, 1, 2, 3, 4], [0, 5, 6, 7, 8], [0, 9, 10, 11, 12], [0, 13, 14, 15, 16], [0, 17, 18, 19, 20]]
 FINGER_BGR = [(60, 60, 230), (60, 200, 60), (230, 120, 40), (40, 200, 230), (200, 60, 200)]
+#: Histogram fill per split (overlaid, translucent); a split not named here gets grey.
+SPLIT_COLOURS = {"train": "#1f77b4", "val": "#ff7f0e", "test": "#2ca02c"}
+BAR_COLOUR = "#4a7fb5"
+HIST_BINS = 30
+BAR_LABEL_CHARS = 40  # the tail is kept: paths differ in their file names, not their folders
+_FONT = "system-ui,-apple-system,'Segoe UI',Helvetica,Arial,sans-serif"
+_CHAR_W = 0.6  # mean glyph width per font-size unit, to size margins without measuring text
+# Characters XML 1.0 forbids even escaped (a meta's file name could hold one): dropped from SVG text.
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
 
 
 def _metas(split_dir: Path) -> tuple[list[dict[str, Any]], int]:
@@ -64,42 +72,172 @@ def _values(metas: list[dict[str, Any]], key: str) -> np.ndarray:
     return v[np.isfinite(v)]
 
 
-def _histogram(values: dict[str, np.ndarray], title: str, unit: str, path: Path) -> Path:
-    fig, ax = plt.subplots(figsize=(4.2, 2.8), dpi=100)
-    for split, v in values.items():
-        if len(v):
-            ax.hist(v, bins=30, alpha=0.6, label=f"{split} (n={len(v)})")
-    ax.set_title(title, fontsize=10)
-    ax.set_xlabel(unit, fontsize=8)
-    ax.tick_params(labelsize=7)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+# ---------------------------------------------------------------------- SVG charts
+def _esc(text: Any) -> str:
+    return html.escape(_NOT_XML.sub("", str(text)), quote=True)
 
 
-def _bars(counts: Counter, title: str, path: Path, top: int = 15) -> Path:
-    items = counts.most_common(top)[::-1]
-    fig, ax = plt.subplots(figsize=(4.2, 0.3 * len(items) + 1.0), dpi=100)
-    ax.barh([str(k)[-40:] for k, _ in items], [c for _, c in items], color="#4a7fb5")
-    ax.set_title(title, fontsize=10)
-    ax.tick_params(labelsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+def _f(x: float) -> str:
+    return f"{x:.2f}".rstrip("0").rstrip(".")
 
 
+def _text(x: float, y: float, s: Any, size: float = 10, anchor: str = "middle", extra: str = "") -> str:
+    return (f'<text x="{_f(x)}" y="{_f(y)}" font-size="{_f(size)}" text-anchor="{anchor}"{extra}>'
+            f"{_esc(s)}</text>")
+
+
+def _svg(width: int, height: int, title: str, parts: list[str]) -> str:
+    return (f'<?xml version="1.0" encoding="utf-8"?>\n'
+            f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+            f'viewBox="0 0 {width} {height}" role="img" aria-label="{_esc(title)}" '
+            f'font-family="{_esc(_FONT)}" fill="#222">'
+            f'<title>{_esc(title)}</title><rect width="100%" height="100%" fill="#fff"/>'
+            + "".join(parts) + "</svg>\n")
+
+
+def _step(span: float, n: int) -> float:
+    """A 1-2-5 step giving about ``n`` intervals over ``span``."""
+    raw = span / max(n, 1)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    return next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw * (1 - 1e-9))
+
+
+def _ticks(lo: float, hi: float, n: int = 5) -> tuple[list[float], float]:
+    """Round tick values within [lo, hi] and their step."""
+    if not hi > lo:
+        return [lo], 1.0
+    step = _step(hi - lo, n)
+    first = math.ceil(lo / step - 1e-9)
+    ticks = [k * step for k in range(first, math.floor(hi / step + 1e-9) + 1)]
+    return ticks, step
+
+
+def _tick_label(v: float, step: float) -> str:
+    if abs(v) < step * 1e-6:
+        return "0"
+    if abs(v) >= 1e5 or step < 1e-3:
+        return f"{v:.3g}"
+    return f"{v:.{max(0, -math.floor(math.log10(step) + 1e-9))}f}"
+
+
+def histogram_svg(values: Mapping[str, np.ndarray], title: str, unit: str = "", bins: int = HIST_BINS) -> str:
+    """Overlaid histograms of ``values`` (split -> 1-D array) as an SVG document.
+
+    All splits share one set of ``bins`` bins (numpy.histogram over their pooled range) so their
+    bars line up; every bin is a ``<rect class="bar" data-split=...>`` (zero-height when empty),
+    in bin order, whose height is proportional to its count.
+    """
+    W, H, left, right, top, bottom = 420, 280, 52, 20, 30, 44
+    pw, ph = W - left - right, H - top - bottom
+    shown = {s: np.asarray(v, np.float64) for s, v in values.items() if len(v)}
+    parts = [_text(W / 2, 18, title, 12, extra=' font-weight="600"')]
+    if not shown:
+        return _svg(W, H, title, parts + [_text(W / 2, H / 2, "no values", 10, extra=' fill="#777"')])
+    edges = np.histogram_bin_edges(np.concatenate(list(shown.values())), bins=bins)
+    counts = {s: np.histogram(v, bins=edges)[0] for s, v in shown.items()}
+    ymax = max(int(c.max()) for c in counts.values())
+    ystep = max(1.0, _step(max(ymax, 1), 4))  # counts: whole-number ticks
+    ytop = ystep * math.ceil(max(ymax, 1) / ystep)
+    # The legend goes in the top corner whose bars reach least high under it, and the count axis
+    # grows by whole ticks until those bars clear it.
+    labels = [f"{s} (n={len(v)})" for s, v in shown.items()]
+    lw, lh = 26 + _CHAR_W * 10 * max(len(x) for x in labels), 8 + 14 * len(labels)
+    reach = np.max(list(counts.values()), axis=0)  # overlaid: the tallest split's bar is what shows
+    under = max(1, math.ceil((lw + 4) / pw * bins))  # bins the legend box covers
+    on_left = reach[:under].max() < reach[-under:].max()
+    lx, ly = (left + 4 if on_left else left + pw - lw - 4), top + 4
+    covered = int(reach[:under].max() if on_left else reach[-under:].max())
+    while covered > ytop * (1 - (lh + 8) / ph):  # the share of the plot's height under the legend
+        ytop += ystep
+    x0, x1 = float(edges[0]), float(edges[-1])
+    span = (x1 - x0) or 1.0  # one value so large that numpy's ±0.5 range vanished in rounding
+
+    def px(x: float) -> float:
+        return left + (x - x0) / span * pw
+
+    def py(c: float) -> float:
+        return top + ph - c / ytop * ph
+
+    yticks = [k * ystep for k in range(int(round(ytop / ystep)) + 1)]
+    for t in yticks:  # light grid behind the bars
+        parts.append(f'<line x1="{left}" x2="{left + pw}" y1="{_f(py(t))}" y2="{_f(py(t))}" stroke="#eee"/>')
+    for s, c in counts.items():
+        colour = SPLIT_COLOURS.get(s, "#888")
+        parts.append(f'<g fill="{colour}" fill-opacity="0.55" stroke="{colour}" stroke-width="0.5">')
+        for k, n in enumerate(c):
+            parts.append(f'<rect class="bar" data-split="{_esc(s)}" x="{_f(px(edges[k]))}" y="{_f(py(n))}" '
+                         f'width="{_f(px(edges[k + 1]) - px(edges[k]))}" height="{_f(n / ytop * ph)}"/>')
+        parts.append("</g>")
+    # Axes, ticks and their labels.
+    parts.append(f'<path d="M{left},{top} V{top + ph} H{left + pw}" fill="none" stroke="#333"/>')
+    for t in yticks:
+        y = py(t)
+        parts.append(f'<line x1="{left - 4}" x2="{left}" y1="{_f(y)}" y2="{_f(y)}" stroke="#333"/>')
+        parts.append(_text(left - 6, y + 3.5, _tick_label(t, ystep), 10, "end"))
+    xticks, xstep = _ticks(x0, x1, 5)
+    for t in xticks:
+        x = px(t)
+        parts.append(f'<line x1="{_f(x)}" x2="{_f(x)}" y1="{top + ph}" y2="{top + ph + 4}" stroke="#333"/>')
+        parts.append(_text(x, top + ph + 15, _tick_label(t, xstep), 10))
+    if unit:
+        parts.append(_text(left + pw / 2, H - 8, unit, 10, extra=' fill="#555"'))
+    parts.append(_text(14, top + ph / 2, "count", 10, extra=f' fill="#555" transform="rotate(-90 14 {_f(top + ph / 2)})"'))
+    # The legend (placed above).
+    parts.append(f'<rect x="{_f(lx)}" y="{ly}" width="{_f(lw)}" height="{lh}" fill="#fff" '
+                 f'fill-opacity="0.85" stroke="#ccc"/>')
+    for k, (s, label) in enumerate(zip(shown, labels)):
+        colour = SPLIT_COLOURS.get(s, "#888")
+        parts.append(f'<rect x="{_f(lx + 6)}" y="{ly + 5 + 14 * k}" width="10" height="10" fill="{colour}" '
+                     f'fill-opacity="0.55" stroke="{colour}"/>')
+        parts.append(_text(lx + 20, ly + 14 + 14 * k, label, 10, "start"))
+    return _svg(W, H, title, parts)
+
+
+def bar_chart_svg(counts: Counter, title: str, top: int = 15) -> str:
+    """Horizontal bars of the ``top`` most common entries of ``counts``, largest first, as SVG.
+
+    Labels keep their last :data:`BAR_LABEL_CHARS` characters; every bar is a ``<rect class="bar">``
+    whose width is proportional to its count, its count written at its end.
+    """
+    items = counts.most_common(top)
+    W, row, top_m, bottom = 480, 20, 30, 30
+    labels = [str(k)[-BAR_LABEL_CHARS:] for k, _ in items]
+    left = 10 + _CHAR_W * 10 * max([len(x) for x in labels] + [1])
+    right = 10 + _CHAR_W * 10 * max([len(str(c)) for _, c in items] + [1])
+    pw, ph = W - left - right, row * len(items)
+    H = top_m + ph + bottom
+    parts = [_text(W / 2, 18, title, 12, extra=' font-weight="600"')]
+    cmax = max([c for _, c in items] + [1])
+    xticks, xstep = _ticks(0, cmax, 4)
+    xticks = [t for t in xticks if t == int(t)]  # counts: whole numbers only
+    for t in xticks:
+        x = left + t / cmax * pw
+        parts.append(f'<line x1="{_f(x)}" x2="{_f(x)}" y1="{top_m}" y2="{top_m + ph}" stroke="#eee"/>')
+        parts.append(f'<line x1="{_f(x)}" x2="{_f(x)}" y1="{top_m + ph}" y2="{top_m + ph + 4}" stroke="#333"/>')
+        parts.append(_text(x, top_m + ph + 15, _tick_label(t, max(xstep, 1.0)), 10))
+    parts.append(f'<g fill="{BAR_COLOUR}">')
+    for k, (label, (_, c)) in enumerate(zip(labels, items)):
+        y = top_m + row * k
+        parts.append(f'<rect class="bar" x="{_f(left)}" y="{y + 3}" width="{_f(c / cmax * pw)}" height="{row - 6}"/>')
+    parts.append("</g>")
+    for k, (label, (_, c)) in enumerate(zip(labels, items)):
+        y = top_m + row * k + row / 2 + 3.5
+        parts.append(_text(left - 6, y, label, 10, "end"))
+        parts.append(_text(left + c / cmax * pw + 4, y, c, 10, "start", ' fill="#555"'))
+    parts.append(f'<path d="M{_f(left)},{top_m} V{top_m + ph} H{_f(left + pw)}" fill="none" stroke="#333"/>')
+    return _svg(W, H, title, parts)
+
+
+# ---------------------------------------------------------------------- sample pictures
 def _panel(sample: dict[str, Any]) -> np.ndarray:
     """RGB | keypoints | segmentation overlay | depth, side by side (BGR uint8)."""
-    rgb = (sample["image"].numpy().transpose(1, 2, 0)[..., ::-1] * 255).astype(np.uint8)
+    rgb = (sample["image"].transpose(1, 2, 0)[..., ::-1] * 255).astype(np.uint8)
     k = -(-192 // rgb.shape[0])  # small renders (tests, previews) are enlarged first, pixels kept sharp
     big = (lambda a: np.repeat(np.repeat(a, k, 0), k, 1)) if k > 1 else (lambda a: a)
     rgb = big(rgb)
     kp = rgb.copy()
     if "joints2d" in sample:
-        j = (sample["joints2d"].numpy() + 0.5) * k - 0.5  # pixel centres stay centres
+        j = (np.asarray(sample["joints2d"], np.float64) + 0.5) * k - 0.5  # pixel centres stay centres
         for chain, colour in zip(FINGERS, FINGER_BGR):
             pts = np.round(j[chain]).astype(np.int32)
             cv2.polylines(kp, [pts], False, colour, 1, cv2.LINE_AA)
@@ -107,16 +245,16 @@ def _panel(sample: dict[str, Any]) -> np.ndarray:
                 cv2.circle(kp, tuple(int(x) for x in p), 2, colour, -1, cv2.LINE_AA)
     seg = rgb.copy()
     if "segm" in sample:
-        labels = big(sample["segm"].numpy())
+        labels = big(sample["segm"])
         colours = np.full_like(rgb, 150)  # other labelled pixels (the body): grey
         if "hand_mask" in sample:
-            colours[big(sample["hand_mask"].numpy())] = (80, 80, 240)
+            colours[big(sample["hand_mask"])] = (80, 80, 240)
         colours[labels == LABEL_OBJECT] = (240, 160, 40)
         shown = labels > 0
         seg[shown] = (0.45 * rgb[shown] + 0.55 * colours[shown]).astype(np.uint8)
     depth = np.zeros_like(rgb)
     if "depth" in sample:
-        d = big(sample["depth"].numpy())
+        d = big(sample["depth"])
         fg = d > 0
         if fg.any():
             lo, hi = float(d[fg].min()), float(d[fg].max())
@@ -140,6 +278,7 @@ def _skin_swatches(tones: list[np.ndarray], path: Path) -> Path:
     return path
 
 
+# ---------------------------------------------------------------------- the page
 def _table(rows: list[list[Any]], head: list[str]) -> str:
     h = "".join(f"<th>{html.escape(str(x))}</th>" for x in head)
     b = "".join("<tr>" + "".join(f"<td>{html.escape(str(x))}</td>" for x in r) + "</tr>" for r in rows)
@@ -148,6 +287,11 @@ def _table(rows: list[list[Any]], head: list[str]) -> str:
 
 def _img(path: Path, alt: str) -> str:
     return f'<figure><img src="{html.escape(path.name)}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+
+def _write_svg(svg: str, path: Path) -> Path:
+    path.write_text(svg, encoding="utf-8")
+    return path
 
 
 CSS = """body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1400px}
@@ -159,7 +303,8 @@ overflow:auto;max-height:420px}.note{color:#777;font-size:12px}"""
 
 
 def write_report(root: str | os.PathLike, out_dir: str | os.PathLike | None = None, n_samples: int = 12) -> Path:
-    """Write ``out_dir/index.html`` (default ``<root>/report/``) and its PNGs; returns the page's path."""
+    """Write ``out_dir/index.html`` (default ``<root>/report/``), its SVG charts and sample PNGs;
+    returns the page's path."""
     root = Path(root)
     out = Path(out_dir) if out_dir is not None else root / "report"
     splits = [s for s in SPLITS if (root / s / "meta").is_dir()]
@@ -186,7 +331,7 @@ def write_report(root: str | os.PathLike, out_dir: str | os.PathLike | None = No
     for key, title, unit in DISTRIBUTIONS:
         vals = {s: _values(metas[s], key) for s in splits}
         if any(len(v) for v in vals.values()):
-            figs.append(_img(_histogram(vals, title, unit, out / f"dist_{key}.png"), title))
+            figs.append(_img(_write_svg(histogram_svg(vals, title, unit), out / f"dist_{key}.svg"), title))
         else:
             absent.append(key)
     for key, title in (("bg_path", "backgrounds used"), ("rejected_attempts", "rejection reasons"),
@@ -202,7 +347,7 @@ def write_report(root: str | os.PathLike, out_dir: str | os.PathLike | None = No
                 elif key == "hand_texture" and v is not None:
                     c[str(v)] += 1
         if c:
-            figs.append(_img(_bars(c, title, out / f"bars_{key}.png"), title))
+            figs.append(_img(_write_svg(bar_chart_svg(c, title), out / f"bars_{key}.svg"), title))
         else:
             absent.append(key)
     body += ['<h2 id="distributions">Distributions</h2>', "".join(figs)]
@@ -212,17 +357,17 @@ def write_report(root: str | os.PathLike, out_dir: str | os.PathLike | None = No
     # Sample grid (+ skin tones measured on the hand pixels of the shown samples).
     split = splits[0]
     mode = "all" if (root / "objects").is_dir() else "hand"
-    ds = ObManDataset(root, split, mode=mode)
-    pick = np.unique(np.linspace(0, len(ds) - 1, min(n_samples, len(ds))).astype(int)) if len(ds) else []
+    reader = SampleReader(root, split, mode=mode)
+    pick = np.unique(np.linspace(0, len(reader) - 1, min(n_samples, len(reader))).astype(int)) if len(reader) else []
     cells, tones = [], []
     for k in pick:
-        sample = ds[int(k)]
+        sample = reader[int(k)]
         path = out / f"sample_{split}_{int(sample['index']):08d}.png"
         cv2.imwrite(str(path), _panel(sample))
         cells.append(_img(path, f"{split} {int(sample['index']):08d} {sample.get('class_id', '')}: "
                                 "RGB · keypoints · segmentation · depth"))
         if "hand_mask" in sample and bool(sample["hand_mask"].any()):
-            px = sample["image"].numpy().transpose(1, 2, 0)[sample["hand_mask"].numpy()]
+            px = sample["image"].transpose(1, 2, 0)[sample["hand_mask"]]
             tones.append((px.mean(0)[::-1] * 255).astype(np.uint8))
     if tones:
         body += ['<h2 id="skin">Skin tones (mean hand colour of the shown samples)</h2>',
@@ -236,6 +381,6 @@ def write_report(root: str | os.PathLike, out_dir: str | os.PathLike | None = No
                 else '<p class="note">No dataset_card.json.</p>')
     page = out / "index.html"
     page.write_text(f'<!doctype html><html><head><meta charset="utf-8"><title>obman-gen report</title>'
-                    f"<style>{CSS}</style></head><body>{''.join(body)}</body></html>\n")
+                    f"<style>{CSS}</style></head><body>{''.join(body)}</body></html>\n", encoding="utf-8")
     log.debug("report: %d figures, %d samples", len(figs), len(cells))
     return page
