@@ -122,7 +122,7 @@ def cmd_sheets(cfg: Config, args: argparse.Namespace) -> int:
 
 def cmd_demo(cfg: Config, args: argparse.Namespace) -> int:
     """The main job on embedded defaults, small: hand, objects, contact sheets."""
-    for extra in ("grasps", "render", "report"):  # before any work: the demo runs every stage
+    for extra in ("grasps", "render"):  # before any work: the demo runs every stage
         require(extra, "demo")
     t0 = time.perf_counter()
     root = Path(args.out or cfg.demo.out_dir)
@@ -300,7 +300,6 @@ def cmd_launch(cfg: Config, args: argparse.Namespace) -> int:
 
 
 def cmd_report(cfg: Config, args: argparse.Namespace) -> int:
-    require("report")
     from obman_gen.viz.report import write_report
 
     page = write_report(args.dataset, Path(args.out) if args.out else None, n_samples=args.samples)

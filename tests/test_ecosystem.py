@@ -80,7 +80,7 @@ print(json.dumps({"rc": rc, "n": len(ds), "meshes": len(batch["obj_verts"]), "hi
 
 @pytest.mark.parametrize("argv, extra", [(["grasps"], "grasps"), (["render"], "render"), (["assets"], "grasps"),
                                          (["train", "x", "y"], "train"), (["launch", "render"], "render"),
-                                         (["report", "x"], "report"), (["view", "x", "0"], "view")])
+                                         (["view", "x", "0"], "view")])
 def test_missing_extra_is_one_line_naming_the_install(argv, extra, tmp_path):
     res = _run("import sys; from obman_gen.cli import main; sys.exit(main(sys.argv[1:]))", *argv)
     assert res.returncode == 2, res.stderr

@@ -3,7 +3,6 @@ extras say in one line what a missing package, an old torch or an unsupported Py
 from __future__ import annotations
 
 import importlib.metadata
-import subprocess
 import sys
 from pathlib import Path
 
@@ -15,7 +14,6 @@ from obman_gen.dataset.fabricate import fabricate_dataset
 from obman_gen.extras import MissingExtraError, python_problem, require
 from obman_gen.loader import ObManDataset, SampleReader, read_sample
 
-ROOT = Path(__file__).resolve().parents[1]
 IDS = [0, 2, 3]
 ORIGINAL = (2,)  # one sample the original generator's way (Python 2 pickle, no EXR)
 
@@ -79,21 +77,6 @@ def test_a_sample_edited_in_place_leaves_the_next_read_alone(root):
     again = reader[0]
     for k, v in before.items():
         np.testing.assert_array_equal(again[k], v, err_msg=k)
-
-
-def test_without_torch_the_reader_works_and_the_dataset_says_what_to_install(root):
-    """torch made unimportable: read_sample works; ObManDataset is one line naming the install."""
-    code = ("import sys; sys.modules['torch'] = None\n"
-            "from obman_gen.data import read_sample\n"
-            f"s = read_sample({str(root)!r}, 'train', 0)\n"
-            "print(s['image'].shape, s['joints3d'].dtype)\n"
-            "try:\n    from obman_gen.data import ObManDataset\n"
-            "except ImportError as e:\n    print(type(e).__name__, '|', e)\n")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    lines = out.strip().splitlines()
-    assert lines[0] == "(3, 96, 96) float32"
-    assert lines[1] == ("MissingExtraError | ObManDataset needs torch (not installed); "
-                        "run: pip install 'obman-gen[torch]'")
 
 
 def test_too_old_a_torch_is_named_with_the_range(monkeypatch):

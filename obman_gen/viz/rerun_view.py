@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from obman_gen.loader.dataset import CV_FROM_BLENDER, ObManDataset, load_hand_faces
+from obman_gen.loader.read import CV_FROM_BLENDER, SampleReader, load_hand_faces
 from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS
 from obman_gen.loader.errors import DatasetNotFoundError
 
@@ -43,7 +43,7 @@ def write_recording(root: str | os.PathLike, index: int, split: str = "train",
 
     root = Path(root)
     mode = "all" if (root / "objects").is_dir() else "hand"
-    ds = ObManDataset(root, split, mode=mode, return_obj_mesh=mode == "all")
+    ds = SampleReader(root, split, mode=mode, return_obj_mesh=mode == "all")
     where = np.flatnonzero(np.asarray(ds.ids) == int(index))
     if not len(where):
         raise DatasetNotFoundError(f"{root / split}: no sample {int(index)} (it has {len(ds)}: "
@@ -55,9 +55,9 @@ def write_recording(root: str | os.PathLike, index: int, split: str = "train",
     rec = rr.RecordingStream("obman-gen", recording_id=f"{root.name}/{split}/{int(index):08d}")
     rec.save(str(path))
     rec.log("world", rr.ViewCoordinates.RDF, static=True)
-    rgb = (s["image"].numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8)
+    rgb = (s["image"].transpose(1, 2, 0) * 255).round().astype(np.uint8)
     h, w = rgb.shape[:2]
-    rec.log("world/camera", rr.Pinhole(image_from_camera=s["K"].numpy(), width=w, height=h,
+    rec.log("world/camera", rr.Pinhole(image_from_camera=s["K"], width=w, height=h,
                                        camera_xyz=rr.ViewCoordinates.RDF), static=True)
     rec.log("world/camera/image/rgb", rr.Image(rgb), static=True)
     if "segm" in s:
@@ -66,24 +66,24 @@ def write_recording(root: str | os.PathLike, index: int, split: str = "train",
         rec.log("world/camera/image/segm", rr.AnnotationContext(
             [(0, "background", (0, 0, 0)), (palm, "palm", (240, 80, 80)), (fingers, "fingers", (240, 160, 80)),
              (LABEL_OBJECT, "object", (40, 160, 240))]), static=True)
-        rec.log("world/camera/image/segm", rr.SegmentationImage(s["segm"].numpy().astype(np.uint16)), static=True)
+        rec.log("world/camera/image/segm", rr.SegmentationImage(s["segm"].astype(np.uint16)), static=True)
     if "depth" in s:
-        rec.log("world/camera/image/depth", rr.DepthImage(s["depth"].numpy(), meter=1.0), static=True)
+        rec.log("world/camera/image/depth", rr.DepthImage(s["depth"], meter=1.0), static=True)
     if "joints2d" in s:
-        j2 = s["joints2d"].numpy()
+        j2 = s["joints2d"]
         rec.log("world/camera/image/keypoints", rr.Points2D(j2, radii=1.5), static=True)
         rec.log("world/camera/image/skeleton", rr.LineStrips2D([j2[c] for c in FINGERS]), static=True)
-        j3 = s["joints3d_cv"].numpy()
+        j3 = s["joints3d_cv"]
         rec.log("world/hand/keypoints", rr.Points3D(j3, radii=0.002), static=True)
         rec.log("world/hand/skeleton", rr.LineStrips3D([j3[c] for c in FINGERS]), static=True)
-        verts = s["verts3d_cv"].numpy()
+        verts = s["verts3d_cv"]
         faces = _hand_faces(root, s["side"], len(verts))
         rec.log("world/hand/mesh", rr.Mesh3D(vertex_positions=verts, triangle_indices=faces,
                                              albedo_factor=(224, 172, 140)) if faces is not None
                 else rr.Points3D(verts, radii=0.001), static=True)
     if "obj_verts" in s:
-        rec.log("world/object/mesh", rr.Mesh3D(vertex_positions=s["obj_verts"].numpy() * CV_FROM_BLENDER,
-                                               triangle_indices=s["obj_faces"].numpy(), albedo_factor=(40, 160, 240)),
+        rec.log("world/object/mesh", rr.Mesh3D(vertex_positions=s["obj_verts"] * CV_FROM_BLENDER,
+                                               triangle_indices=s["obj_faces"], albedo_factor=(40, 160, 240)),
                 static=True)
     rec.flush()
     rec.disconnect()
