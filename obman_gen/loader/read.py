@@ -74,7 +74,9 @@ class SampleReader:
             'obj' (O image, no hand keys) — obman_train's modes.
         image_size: output (H, W) or side; None keeps the source size (crops then output the source size).
         crop: 'none' | 'hand' (square around the joints2d bbox) | 'object' (around the O-view
-            object mask bbox), side = 2.2 × the bbox's longer side (obman_train's get_center_scale).
+            object mask bbox), side = 2.2 × the bbox's longer side (obman_train's get_center_scale factor;
+            unlike obman_train the centre is not truncated to whole pixels, and the mask's bbox is in the
+            pixel-edge convention, so crops differ from its by under a pixel).
         augment: colour jitter plus centre/scale jitter of the crop (never rotation: K stays pinhole
             and the 3-D annotations stay valid).
         n_obj_points: object surface points per sample (drawn with replacement, as obman_train).
