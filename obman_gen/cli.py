@@ -249,6 +249,25 @@ def cmd_verify(cfg: Config, args: argparse.Namespace) -> int:
     return 0 if rep.ok and total else 1
 
 
+def cmd_export(cfg: Config, args: argparse.Namespace) -> int:
+    splits = tuple(args.split) if args.split else None
+    if args.format == "webdataset":
+        from obman_gen.export.webdataset import write_webdataset
+
+        summary = write_webdataset(args.dataset, args.out, splits=splits, samples_per_shard=args.shard_size,
+                                   overwrite=args.overwrite)
+        failed = 0
+    else:
+        from obman_gen.export.run import export_sdf_dataset
+
+        summary = export_sdf_dataset(args.dataset, args.out, args.format, jobs=args.jobs or 1, n_points=args.points,
+                                     meshes=args.meshes, tag=args.tag, splits=splits)
+        failed = len(summary.failed)
+    if args.json:
+        _print_json(summary.as_dict())
+    return 1 if failed else 0
+
+
 def cmd_train(cfg: Config, args: argparse.Namespace) -> int:
     require("train")
     from obman_gen.reference.train import train_main
@@ -335,6 +354,8 @@ COMMANDS = {
     "render": (cmd_render, "render shard n of the plan (all shards without --shard)"),
     "launch": (cmd_launch, "run grasps or render over a local process pool or a Ray cluster (resumable)"),
     "verify": (cmd_verify, "check a rendered dataset against the ObMan contract"),
+    "export": (cmd_export, "a dataset in another code base's layout: gsdf, alignsdf (SDF samples, posed meshes) or "
+                           "webdataset (tar shards)"),
     "train": (cmd_train, "train the reference model on a rendered dataset (CPU works)"),
     "eval": (cmd_eval, "evaluate a checkpoint: the paper's metrics beside a mean-pose/mean-object baseline"),
     "experiment": (cmd_experiment, "train in two stages (contact loss) and evaluate: the dataset's validation table"),
@@ -373,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (_, help_text) in COMMANDS.items():
         sp = sub.add_parser(name, help=help_text)
         _config_arguments(sp, _SUB)
-        if name in ("verify", "grasps", "render", "launch", "report"):
+        if name in ("verify", "grasps", "render", "launch", "report", "export"):
             sp.add_argument("--json", action="store_true",
                             help="print a summary as JSON on stdout (messages go to stderr)")
         if name in ("hand", "sheets", "demo", "contact-zones"):
@@ -413,6 +434,21 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("index", type=int, help="sample number (the file name's)")
             sp.add_argument("--split", default="train", choices=("train", "val", "test"))
             sp.add_argument("--out", help="the .rrd file (default DATASET/view_<split>_<index>.rrd)")
+        if name == "export":
+            sp.add_argument("dataset", help="dataset folder")
+            sp.add_argument("--format", required=True, choices=("gsdf", "alignsdf", "webdataset"))
+            sp.add_argument("--out", required=True, help="output folder (a rerun with the same options resumes)")
+            sp.add_argument("--split", action="append", choices=("train", "val", "test"),
+                            help="only this split (repeatable; default: every split present)")
+            sp.add_argument("--jobs", type=int, default=1, help="worker processes")
+            sp.add_argument("--points", type=int, default=20000, help="SDF samples per mesh (gsdf, alignsdf)")
+            sp.add_argument("--meshes", choices=("test", "all", "none"), default="test",
+                            help="write mesh_hand/mesh_obj OBJs for the test split (default), every split, or none")
+            sp.add_argument("--tag", default="all", help="gsdf: the split files' name, splits/<stage>_<tag>.json")
+            sp.add_argument("--shard-size", dest="shard_size", type=int, default=1000,
+                            help="webdataset: samples per tar shard")
+            sp.add_argument("--overwrite", action="store_true",
+                            help="webdataset: replace shards written with another shard plan")
         if name == "verify":
             sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
             sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")

@@ -136,6 +136,10 @@ class RenderConfig(_Section):
     recycle_every: int = Field(200, ge=0)  # a worker process renders this many samples, then is replaced (0 = never)
     # cameras per posed scene: K consecutive sample indices are K views of one grasp (render/views.py)
     views_per_scene: int = Field(1, ge=1)
+    # DeepSDF-style SDF samples of each sample's posed hand and object (gSDF / AlignSDF), written beside
+    # it on the annotations' background thread (<split>/sdf_hand, sdf_obj, sdf_norm; obman_gen.export.sdf)
+    sdf_samples: bool = False
+    sdf_points: int = Field(20000, ge=100)  # per mesh
 
     @field_validator("device")
     @classmethod

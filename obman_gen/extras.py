@@ -25,6 +25,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "smplh": ("smplx",),
     "report": (),  # the report needs only the base install now; the extra stays for old install lines
     "view": ("rerun",),
+    "webdataset": ("webdataset",),
 }
 
 #: extra -> (the newest CPython minor it has wheels for, why). ``make setup`` uses 3.11 for all of them.

@@ -91,7 +91,7 @@ class SampleRenderer:
                                     mocap=cfg.paths.mocap or None, body_textures_dir=cfg.paths.body_textures_dir or None,
                                     smplh_dir=cfg.paths.smplh_dir or None, smplh_gender=r.smplh_gender)
         self.writer = SampleWriter(self.out, split, self.model, self.camera, self.lib, self.sampler.load_mesh, cfg.seed,
-                                   r.jpeg_quality, r.views_per_scene)
+                                   r.jpeg_quality, r.views_per_scene, r.sdf_points if r.sdf_samples else 0)
         if engine is None:
             from render.scheduler import import_bpy
 

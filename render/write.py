@@ -33,11 +33,14 @@ class SampleWriter:
     """The files of one split's samples under ``out``, for a worker's hand, camera and objects."""
 
     def __init__(self, out: Path, split: str, model: HandModel, camera: Camera, lib: ObjectLibrary,
-                 load_mesh: Callable[[str], Any], base_seed: int, jpeg_quality: int, views_per_scene: int):
+                 load_mesh: Callable[[str], Any], base_seed: int, jpeg_quality: int, views_per_scene: int,
+                 sdf_points: int = 0):
         self.out, self.split, self.model, self.camera, self.lib = out, split, model, camera, lib
         self.load_mesh = load_mesh  # object id -> its (cached) mesh
         self.base_seed, self.jpeg_quality, self.views_per_scene = base_seed, jpeg_quality, views_per_scene
         self._objects: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.sdf_points = int(sdf_points)  # render.sdf_samples: per mesh, 0 = none
+        self._sdf_state: tuple | None = None
 
     def object_model(self, obj_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(vertices, faces, surface points) of a written object model, as the dataset stores them."""
@@ -99,7 +102,21 @@ class SampleWriter:
             **a["body_meta"],
         }}
         meta.update(annotations.result())
+        if self.sdf_points:  # before the meta, which marks the sample complete
+            self.write_sdf(index, meta)
         write_sample(self.out, self.split, index, files, meta)
+
+    def write_sdf(self, index: int, meta: dict[str, Any]) -> None:
+        """The sample's SDF files (obman_gen.export.sdf), the same an export would compute."""
+        from obman_gen.export.posed import hand_mesh, pose_sample
+        from obman_gen.export.sdf import sample_sdf, write_sdf
+        from obman_gen.loader.objects import ObjectStore
+
+        if self._sdf_state is None:
+            self._sdf_state = ({self.model.side: hand_mesh(self.model)}, ObjectStore(self.out / "objects"))
+        hands, objects = self._sdf_state
+        posed = pose_sample(self.split, index, meta, hands, objects)
+        write_sdf(self.out, self.split, index, sample_sdf(posed, self.base_seed, self.sdf_points))
 
     def annotations(self, meta: dict, obj_path: Path, views, scene_id: int, view: int,
                     view_attempt: int | None, obj_transform: np.ndarray) -> dict[str, Any]:

@@ -32,7 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
               "obman_gen.dataset.layout")),
     ("models", ("obman_gen.hand", "obman_gen.body", "obman_gen.objects", "obman_gen.textures",
                 "obman_gen.backgrounds", "obman_gen.assets", "obman_gen.scene")),
-    ("format", ("obman_gen.dataset", "obman_gen.data", "obman_gen.loader")),
+    ("format", ("obman_gen.dataset", "obman_gen.data", "obman_gen.loader", "obman_gen.export")),
     ("planner", ("grasp_planner",)),
     ("renderer", ("render",)),
     ("top", ("obman_gen.launch", "obman_gen.reference", "obman_gen.viz", "obman_gen.cli", "obman_gen.__main__")),

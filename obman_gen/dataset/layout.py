@@ -53,6 +53,17 @@ def sample_paths(root: str | Path, split: str, index: int) -> dict[str, Path]:
     }
 
 
+#: The optional per-sample SDF samples (``render.sdf_samples``; docs/dataset_format.md, "SDF samples").
+SDF_DIRS = {"sdf_hand": "sdf_hand", "sdf_obj": "sdf_obj", "sdf_norm": "sdf_norm"}
+
+
+def sdf_paths(root: str | Path, split: str, index: int) -> dict[str, Path]:
+    """A sample's SDF files: 'sdf_hand', 'sdf_obj' (DeepSDF-style samples) and 'sdf_norm' (their
+    normalisation), written in that order, so 'sdf_norm' marks them complete."""
+    base, n = Path(root) / split, sample_name(index)
+    return {key: base / folder / f"{n}.npz" for key, folder in SDF_DIRS.items()}
+
+
 def object_dir(root: str | Path, class_id: str, sample_id: str) -> Path:
     return Path(root) / "objects" / class_id / sample_id / "models"
 

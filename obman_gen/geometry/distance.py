@@ -237,16 +237,19 @@ def pseudonormals(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.
     return fn, en[inv.reshape(-1)].reshape(-1, 3, 3), vn
 
 
-def signed_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(P,) exact distance (m) of each point (P,3) to the mesh surface (verts (V,3), faces (F,3)),
-    **negative inside**, positive outside.
+def signed_closest(points: np.ndarray, verts: np.ndarray, faces: np.ndarray,
+                   search: "TriangleSearch | None" = None) -> tuple[np.ndarray, Closest]:
+    """The signed distance (P,) m of each point (P,3) to the mesh (verts (V,3), faces (F,3)),
+    **negative inside**, and its :class:`Closest` (face, region, point), from one query.
 
     The sign is that of (point − closest point) · the closest feature's angle-weighted pseudonormal,
     which is exact for closed, consistently wound (outward) meshes; on an open one (MANO's wrist)
-    it is the side of the nearest surface.
+    it is the side of the nearest surface. ``search``: a search already built on this mesh, reused
+    across calls; anything with :meth:`TriangleSearch.closest`'s contract (exact closest points)
+    will do. None builds a :class:`TriangleSearch`.
     """
     points, verts, faces = np.asarray(points, np.float64), np.asarray(verts, np.float64), np.asarray(faces, np.int64)
-    c = closest_points(points, verts, faces)
+    c = (search if search is not None else TriangleSearch(verts, faces)).closest(points)
     t, reg = c.face, c.region
     fn, en, vn = pseudonormals(verts, faces)
     normal = fn[t].copy()
@@ -256,7 +259,13 @@ def signed_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) ->
     for code, corner in ((VERT_A, 0), (VERT_B, 1), (VERT_C, 2)):
         on = reg == code
         normal[on] = vn[faces[t[on], corner]]
-    return np.where(_dot(points - c.point, normal) < 0, -c.distance, c.distance)
+    return np.where(_dot(points - c.point, normal) < 0, -c.distance, c.distance), c
+
+
+def signed_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(P,) exact distance (m) of each point (P,3) to the mesh surface (verts (V,3), faces (F,3)),
+    **negative inside**, positive outside: :func:`signed_closest`'s distance."""
+    return signed_closest(points, verts, faces)[0]
 
 
 def winding_number(points: np.ndarray, verts: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -42,6 +42,61 @@ def edge_faces(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return edges, np.stack([face_of[0::2], face_of[1::2]], axis=1)
 
 
+def _boundary_loops(f: np.ndarray) -> list[np.ndarray]:
+    """The boundary loops of a consistently wound mesh, each (k,) vertex ids in the order of the
+    faces' own half-edges (a face running a -> b along the boundary puts b after a)."""
+    he = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1 if len(f) else 0
+    key, rkey = he[:, 0] * n + he[:, 1], he[:, 1] * n + he[:, 0]
+    if len(np.unique(key)) != len(key):
+        raise ValueError("mesh is not consistently wound or not manifold: a directed edge is in two faces")
+    boundary = he[~np.isin(key, rkey)]
+    if len(np.unique(boundary[:, 0])) != len(boundary):
+        raise ValueError("mesh boundary is pinched: a vertex starts two boundary edges")
+    nxt = dict(zip(boundary[:, 0].tolist(), boundary[:, 1].tolist()))
+    loops, seen = [], set()
+    for start in sorted(nxt):  # deterministic: loops in order of their smallest vertex
+        if start in seen:
+            continue
+        loop, v = [start], nxt[start]
+        while v != start:
+            if v not in nxt or v in seen or len(loop) > len(nxt):
+                raise ValueError("mesh boundary does not close into loops")
+            loop.append(v)
+            v = nxt[v]
+        seen.update(loop)
+        loops.append(np.array(loop, np.int64))
+    return loops
+
+
+def seal_boundary(verts: Points, faces: np.ndarray) -> np.ndarray:
+    """Faces (F + Σ(k − 2), 3) int64: ``faces`` followed by a fan of k − 2 triangles over each
+    boundary loop of k vertices, with no new vertex, wound as the mesh is (so outward for an
+    outward mesh). MANO's open wrist (1538 faces, one 16-vertex ring) becomes 1552 closed faces
+    on the same 778 vertices, as gSDF's ``closed_fmano.npy``; a closed mesh comes back unchanged.
+
+    ``verts`` (V,3) m only choose each fan's apex: the loop vertex whose fan's least-aligned
+    triangle normal is best aligned with the loop's own (Newell) normal, so that a planar loop
+    star-shaped from some vertex gets no folded triangle.
+    """
+    v, f = np.asarray(verts, np.float64), np.asarray(faces, np.int64)
+    new = []
+    for loop in _boundary_loops(f):
+        k = len(loop)
+        if k < 3:
+            raise ValueError(f"boundary loop of {k} vertices cannot be sealed")
+        p = v[loop]
+        # The fan runs against the loop (apex, l[i+1], l[i]): its normals point along -newell.
+        newell = np.cross(p, np.roll(p, -1, axis=0)).sum(axis=0)
+        apexes = np.unique(np.linspace(0, k - 1, min(k, 64)).round().astype(np.int64))
+        rolled = loop[(apexes[:, None] + np.arange(k)) % k]  # (A,k): each candidate apex first
+        q = v[rolled]
+        n = np.cross(q[:, 2:] - q[:, :1], q[:, 1:-1] - q[:, :1])  # (A,k-2,3)
+        best = rolled[int(np.argmax((n @ -newell).min(axis=1)))]
+        new.append(np.stack([np.full(k - 2, best[0]), best[2:], best[1:-1]], axis=1))
+    return np.concatenate([f] + new) if new else f.copy()
+
+
 def _vertex_faces(f: np.ndarray, n_v: int) -> list[list[int]]:
     out: list[list[int]] = [[] for _ in range(n_v)]
     for i, tri in enumerate(f):

@@ -15,7 +15,7 @@ _JPEG_EOI = b"\xff\xd9"
 _PNG_SIG, _PNG_IEND = b"\x89PNG\r\n\x1a\n", b"IEND\xaeB`\x82"
 
 
-def _structure_problem(path: Path, data: bytes) -> str | None:
+def structure_problem(path: Path, data: bytes) -> str | None:
     """Cheap container checks before decoding. libjpeg decodes a truncated JPEG without error
     (grey fill), and OpenCV's PNG decoder can spend seconds on a damaged chunk table, so
     JPEGs must end in their end-of-image marker and PNGs start with IHDR and end in IEND
@@ -47,7 +47,7 @@ def read_color(path: Path, index: int) -> np.ndarray:
 
     """
     data = _read_bytes(path, index)
-    problem = _structure_problem(path, data)
+    problem = structure_problem(path, data)
     if problem:
         raise ObManSampleError.at(index, path, problem)
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None

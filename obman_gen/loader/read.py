@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -232,16 +232,28 @@ class SampleReader:
             raise IndexError(f"index {k} out of range for {n} samples")
         k = k % n
         sid = int(self.ids[k])
-        meta = self.table[k]
         paths = self.paths(sid)
-        bgr = read_color(paths["image"], sid)
+        return self.build_sample(sid, self.table[k], color=lambda name: read_color(paths[name], sid),
+                                 depth=lambda meta, hw: self._read_depth(k, sid, paths, meta, hw),
+                                 where=paths.__getitem__)
+
+    def build_sample(self, sid: int, meta: dict[str, Any], color: Callable[[str], np.ndarray],
+                     depth: Callable[[dict[str, Any], tuple[int, int]], np.ndarray],
+                     where: Callable[[str], Any]) -> dict[str, Any]:
+        """The sample dict of file number ``sid`` from its parsed meta (:func:`parse_meta`) and its
+        images, whatever holds them (files here, shard members in loader/wds.py): ``color(name)``
+        -> (H,W,3) uint8 as ``cv2.imread(p, 1)`` for name 'image' (the mode's view) or 'segm';
+        ``depth(meta, hw)`` -> (H,W) float32 metres of the mode's view; ``where(name)`` names the
+        file or member in errors. Everything after the reads (crops, augmentation, random draws,
+        keys) is here, so every source gives the same samples."""
+        bgr = color("image")
         hw = bgr.shape[:2]
         K = meta["cam_intr"] if np.isfinite(meta["cam_intr"]).all() else default_intrinsics(hw[1], hw[0])
         need_segm = self.with_segm or self.crop == "object" or self.segmented_depth
-        segm3 = read_color(paths["segm"], sid) if need_segm else None
+        segm3 = color("segm") if need_segm else None
         if segm3 is not None and segm3.shape[:2] != hw:
-            raise ObManSampleError.at(sid, paths["segm"], f"segm is {segm3.shape[:2]}, the image {hw}")
-        depth = self._read_depth(k, sid, paths, meta, hw) if self.with_depth else None
+            raise ObManSampleError.at(sid, where("segm"), f"segm is {segm3.shape[:2]}, the image {hw}")
+        depth = depth(meta, hw) if self.with_depth else None
 
         joints2d = meta["coords_2d"]
         M, out_hw = self._crop_matrix(meta, segm3, hw, sid)

@@ -1,0 +1,286 @@
+"""``obman-gen export DATASET --format F --out DIR``: a dataset in the layout another code base reads.
+
+Per sample, a worker reads the meta, poses the sample (:mod:`obman_gen.export.posed`), takes the
+dataset's render-time SDF files or computes them (:mod:`obman_gen.export.sdf`), writes the
+format's files atomically and, last, a small record under ``OUT/.export/records/`` that marks the
+sample done and holds what the format's index files need. A rerun skips recorded samples (a kill
+loses at most the samples in flight); the index files (COCO JSONs, split lists) are rebuilt from
+all records at the end of every run. ``OUT/.export/export.json`` holds the options: a rerun with
+other options is refused rather than mixing two exports in one folder.
+
+Samples a format cannot hold (a left hand for the right-hand-only SDF methods, another camera) are
+left out and counted by reason; a sample that fails (a damaged file) is reported and left out.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from obman_gen import __version__
+from obman_gen.atomic import write_bytes, write_json, write_pickle
+from obman_gen.dataset.card import read_card
+from obman_gen.dataset.layout import SPLITS, sample_paths
+from obman_gen.dataset.writer import read_meta
+from obman_gen.errors import UserError
+from obman_gen.executor import Event, Executor, Task
+from obman_gen.export import alignsdf, gsdf
+from obman_gen.export.posed import load_hand_meshes, pose_sample
+from obman_gen.export.sdf import DEFAULT_POINTS, points_of, read_sdf, sample_sdf
+from obman_gen.geometry.obj_io import obj_text
+from obman_gen.loader.index import list_sample_ids
+from obman_gen.loader.objects import ObjectStore
+
+log = logging.getLogger(__name__)
+
+#: --format -> its module (IMAGE_HW, INTRINSICS, SIDES, sample_files, index files).
+SDF_FORMATS: dict[str, ModuleType] = {"gsdf": gsdf, "alignsdf": alignsdf}
+MESHES = ("test", "all", "none")
+STATE_DIR = ".export"
+
+
+class ExportError(UserError):
+    """An export that cannot start (wrong dataset, camera, options); one line naming the fix."""
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What an export folder was written with (a rerun must ask for the same)."""
+
+    format: str
+    n_points: int = DEFAULT_POINTS
+    meshes: str = "test"
+    tag: str = "all"
+
+    def check(self) -> None:
+        if self.format not in SDF_FORMATS:
+            raise ExportError(f"--format must be one of {sorted(SDF_FORMATS)} or webdataset, got {self.format!r}")
+        if self.meshes not in MESHES:
+            raise ExportError(f"--meshes must be one of {MESHES}, got {self.meshes!r}")
+        if self.n_points < 100:
+            raise ExportError(f"--points must be at least 100, got {self.n_points}")
+        if not self.tag or "/" in self.tag or self.tag.startswith("."):
+            raise ExportError(f"--tag must be a plain name, got {self.tag!r}")
+
+
+@dataclass
+class ExportSummary:
+    format: str
+    out: str
+    exported: int = 0
+    resumed: int = 0
+    left_out: dict[str, int] = field(default_factory=dict)
+    failed: list[str] = field(default_factory=list)
+    sdf_reused: int = 0
+    seconds: float = 0.0
+    per_split: dict[str, int] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def record_path(out: Path, split: str, index: int) -> Path:
+    return Path(out) / STATE_DIR / "records" / split / f"{int(index):08d}.json"
+
+
+def camera_problem(module: ModuleType, meta: dict[str, Any], image_hw: tuple[int, int]) -> str | None:
+    """Why a sample's camera is not the one the format's reader hard-codes, or None."""
+    want_hw = tuple(module.IMAGE_HW)
+    if tuple(image_hw) != want_hw:
+        return f"images are {image_hw[1]}x{image_hw[0]}, the reader hard-codes {want_hw[1]}x{want_hw[0]}"
+    K = np.asarray(meta.get("cam_intr", np.full((3, 3), np.nan)), np.float64)
+    if K.shape != (3, 3) or not np.allclose(K, module.INTRINSICS, atol=1e-3):
+        return f"intrinsics {np.round(K, 2).tolist()}, the reader hard-codes {module.INTRINSICS.tolist()}"
+    return None
+
+
+def image_hw(path: Path) -> tuple[int, int]:
+    with Image.open(path) as im:  # the header only
+        return im.height, im.width
+
+
+def _place(src: Path, dst: Path) -> None:
+    """dst as a hard link to src (no copy of the image bytes), or a copy across file systems."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(src, tmp)
+    except OSError:
+        shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+class ExportWorker:
+    """A worker's state: the dataset's hand meshes and object store, built once per process."""
+
+    def __init__(self, root: str, out: str, options: dict[str, Any], base_seed: int):
+        self.root, self.out = Path(root), Path(out)
+        self.options = ExportOptions(**options)
+        self.module = SDF_FORMATS[self.options.format]
+        self.base_seed = int(base_seed)
+        self.hands = load_hand_meshes(self.root)
+        self.objects = ObjectStore(self.root / "objects")
+
+    def export_one(self, split: str, index: int) -> dict[str, Any]:
+        """Write sample ``index`` of ``split``; returns its record ({'left_out': reason} when left out)."""
+        src = sample_paths(self.root, split, index)
+        meta = read_meta(src["meta"])
+        record: dict[str, Any] = {"split": split, "index": int(index)}
+        problem = camera_problem(self.module, meta, image_hw(src["rgb"]))
+        if problem is None and str(meta["side"]) not in self.module.SIDES:
+            problem = f"{meta['side']} hand (the reader models {', '.join(self.module.SIDES)} hands only)"
+        if problem is not None:
+            record["left_out"] = problem
+            write_json(record_path(self.out, split, index), record)
+            return record
+        posed = pose_sample(split, index, meta, self.hands, self.objects)
+        sdf = read_sdf(self.root, split, index)
+        record["sdf_reused"] = sdf is not None and points_of(sdf) == self.options.n_points
+        if not record["sdf_reused"]:
+            sdf = sample_sdf(posed, self.base_seed, self.options.n_points)
+        files = self.module.sample_files(self.out, split, index)
+        _place(src["rgb"], files["rgb"])
+        if "segm" in files:
+            _place(src["segm"], files["segm"])
+        data = sdf.as_bytes()
+        write_bytes(files["sdf_hand"], data["sdf_hand"])
+        write_bytes(files["sdf_obj"], data["sdf_obj"])
+        if "norm" in files:
+            write_bytes(files["norm"], data["sdf_norm"])
+        if self.options.meshes == "all" or (self.options.meshes == "test" and split == "test"):
+            write_bytes(files["mesh_hand"], obj_text(posed.hand_verts, posed.hand_faces).encode())
+            write_bytes(files["mesh_obj"], obj_text(posed.obj_verts, posed.obj_faces).encode())
+        if self.module is gsdf:
+            record["annotation"] = gsdf.annotation(posed, sdf.norm, image_hw(src["rgb"]))
+        else:
+            write_pickle(files["meta"], alignsdf.meta(posed))
+        write_json(record_path(self.out, split, index), record)  # last: marks the sample done
+        return record
+
+
+def _state(out: Path, options: ExportOptions, root: Path, card: dict[str, Any]) -> None:
+    """Record the export's options, or refuse a rerun that asks for others."""
+    path = out / STATE_DIR / "export.json"
+    want = {"options": asdict(options), "dataset": str(root.resolve()), "dataset_seed": card.get("base_seed")}
+    if path.is_file():
+        have = json.loads(path.read_text())
+        if {k: have.get(k) for k in want} != want:
+            raise ExportError(f"{out}: holds an export of {have.get('dataset')} with {have.get('options')}; "
+                              f"use another --out, or the same options to resume it")
+        return
+    write_json(path, {**want, "obman_gen": __version__})
+
+
+def _first_problem(root: Path, module: ModuleType, splits: list[str]) -> str | None:
+    """The camera problem of each split's first sample (a dataset has one camera setting)."""
+    for split in splits:
+        ids = list_sample_ids(root / split / "meta")
+        if len(ids):
+            p = sample_paths(root, split, int(ids[0]))
+            problem = camera_problem(module, read_meta(p["meta"]), image_hw(p["rgb"]))
+            if problem:
+                return f"{p['meta']}: {problem}"
+    return None
+
+
+def export_sdf_dataset(root: str | os.PathLike, out: str | os.PathLike, fmt: str, jobs: int = 1,
+                       n_points: int = DEFAULT_POINTS, meshes: str = "test", tag: str = "all",
+                       splits: tuple[str, ...] | None = None) -> ExportSummary:
+    """Export every sample of ``splits`` (default: all present) of the dataset at ``root`` to ``out``
+    in format ``fmt`` ('gsdf' | 'alignsdf'); ``jobs`` worker processes (1: in this process)."""
+    from tqdm import tqdm
+
+    root, out = Path(root), Path(out)
+    options = ExportOptions(fmt, int(n_points), meshes, tag)
+    options.check()
+    module = SDF_FORMATS[fmt]
+    present = [s for s in SPLITS if (root / s / "meta").is_dir()]
+    if not present:
+        raise ExportError(f"{root}: no <split>/meta folder; not an ObMan-layout dataset")
+    splits_ = [s for s in (splits or present) if s in present]
+    card = read_card(root)
+    problem = _first_problem(root, module, splits_)
+    if problem:
+        raise ExportError(f"{problem}; {fmt} would misread it (render with render.width=height=256 and the default "
+                          f"camera for {fmt})")
+    if not (root / "objects").is_dir():
+        raise ExportError(f"{root}: no objects/ folder (the posed object meshes come from it)")
+    _state(out, options, root, card)
+
+    summary = ExportSummary(format=fmt, out=str(out))
+    todo = []
+    for split in splits_:
+        ids = [int(i) for i in list_sample_ids(root / split / "meta")]
+        summary.per_split[split] = len(ids)
+        for i in ids:
+            if record_path(out, split, i).is_file():
+                summary.resumed += 1
+            else:
+                todo.append((split, i))
+    log.info(f"export {fmt}: {sum(summary.per_split.values())} samples ({summary.resumed} already done), "
+             f"{len(todo)} to write to {out} with {jobs} worker(s)")
+    args = (str(root), str(out), asdict(options), int(card.get("base_seed", 0)))
+    if jobs <= 1:
+        worker = ExportWorker(*args)
+        ex = Executor(ExportWorker.export_one, setup=lambda: worker, in_process=True, retries=0,
+                      permanent=(Exception,))
+    else:
+        ex = Executor(ExportWorker.export_one, setup=ExportWorker, setup_args=args, jobs=jobs, retries=1,
+                      permanent=(UserError, ValueError, KeyError, FileNotFoundError))
+    bar = tqdm(total=len(todo), desc=f"export {fmt}", unit="sample", disable=None)
+
+    def on_event(ev: Event) -> None:
+        if ev.kind == "done":
+            bar.update(1)
+
+    t0 = time.perf_counter()
+    results = ex.run([Task(f"{s}/{i:08d}", (s, i)) for s, i in todo], on_event)
+    bar.close()
+    summary.seconds = time.perf_counter() - t0
+    reasons: Counter = Counter()
+    for key, res in results.items():
+        if not res.ok:
+            summary.failed.append(f"{key}: {res.error}")
+        elif "left_out" in res.value:
+            reasons[res.value["left_out"]] += 1
+        else:
+            summary.exported += 1
+            summary.sdf_reused += bool(res.value.get("sdf_reused"))
+    for f in summary.failed[:10]:
+        log.warning(f"export: {f}")
+    _write_indexes(out, module, options, splits_)
+    summary.left_out = dict(reasons)
+    rate = summary.seconds / summary.exported if summary.exported else 0.0
+    log.info(f"export {fmt}: {summary.exported} written, {summary.resumed} already done, "
+             f"{sum(reasons.values())} left out{' (' + '; '.join(f'{n}: {r}' for r, n in reasons.items()) + ')' if reasons else ''}, "
+             f"{len(summary.failed)} failed; {summary.sdf_reused} with render-time SDF; "
+             f"{rate:.2f} s/sample ({summary.seconds:.1f} s wall)")
+    return summary
+
+
+def _write_indexes(out: Path, module: ModuleType, options: ExportOptions, splits: list[str]) -> None:
+    """The format's index files of every split, from all records (this run's and earlier ones')."""
+    for split in splits:
+        records = [rec for p in sorted((out / STATE_DIR / "records" / split).glob("*.json"))
+                   if "left_out" not in (rec := json.loads(p.read_text()))]
+        if module is gsdf:
+            doc, ids = gsdf.index_files([r["annotation"] for r in records])
+            paths = gsdf.index_paths(out, split, options.tag)
+            write_json(paths["coco"], doc, indent=None)
+            write_json(paths["split"], ids, indent=None)
+        else:
+            docs = alignsdf.index_files(split, [r["index"] for r in records])
+            paths = alignsdf.index_paths(out, split)
+            write_json(paths["split"], docs["split"], indent=None)
+            write_json(paths["input"], docs["input"], indent=None)
