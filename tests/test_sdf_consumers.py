@@ -31,16 +31,27 @@ Here, for every sample and every returned value:
 (b) SDF: each returned row, mapped back to metres in the camera frame (``xyz·2/scale`` rotated back
     plus the wrist, ``sdf·2/scale``), agrees with trimesh's signed distance (positive inside there,
     so negated) to our posed hand (``verts_3d`` in the OpenCV frame with the exported OBJ's closed
-    faces) and to our posed object (``model_normalized`` under ``affine_transform``) within 0.1 mm,
-    for points within 5 mm of that surface (column 3 is always the hand's distance, column 4 the
-    object's, in both branches);
-(c) labels: a hand point's label (the finger, 0 palm .. 5 little; -1 beyond their clamp) names the
-    finger of a vertex of its nearest hand face (the hand model's part segmentation by name); for
-    the cross labels of the object file (nearest hand face by definition) equality holds exactly;
-    hand-file labels are those of the face a point was *generated* from (DeepSDF/AlignSDF's
-    PreprocessMesh), so a perturbed point can lie nearer another finger: at most 3% of the labelled
-    hand points within 2 mm of the hand may (documented below), and every labelled point lies
-    within 10 mm of a face of its finger;
+    faces) and to our posed object (``model_normalized.obj`` under ``affine_transform``) within
+    0.1 mm for points within 5 mm of that surface, and in magnitude within 0.1 mm everywhere
+    (column 3 is always the hand's distance, column 4 the object's, in both branches); the
+    normalisation (``sdf_scale``/``sdf_offset``, ``norm``) is the documented one of the posed pair.
+    Self-intersection: the planner's grasps can press fingers into each other or the thumb into the
+    palm, so the posed hand overlaps itself (5 of the 6 samples here). Near the overlap "inside" has
+    no one answer: the side of the nearest face (our pseudonormal sign; trimesh's normal test) and
+    the volume (winding number; trimesh's ray parity) disagree. Rows whose nearest surface point lies
+    within 5 mm of a face whose outer side is inside the hand's own volume ("buried"), or where
+    trimesh's sign is not the winding number's, are compared in magnitude only; at most 15% of the
+    near rows may be such (4-7% here; about 10% of those the export calls outside although they
+    are inside the hand's volume);
+(c) labels: a hand point's label (the finger, 0 palm .. 5 little; -1 beyond their clamp, and
+    exactly there) names the finger of a vertex of its nearest hand face (the hand model's part
+    segmentation, by joint name). The object file's cross labels are those of the nearest hand face
+    by definition: all of them do. The hand file's are those of the face a point was *generated*
+    from (AlignSDF's PreprocessMesh, followed by the export), and the perturbation (σ = √0.005
+    normalised, about 10 mm here) carries a point nearer another finger: at most 8% of the labelled
+    hand points within 2 mm of the hand over a test's samples (15% per item) may name another finger
+    than their nearest face's (5% here), and every labelled point lies within 4 σ of a face of its
+    finger;
 (d) ``mesh_hand`` / ``mesh_obj`` are watertight, consistently wound outwards, equal our posed
     meshes, and project (K = [[480,0,128],[0,480,128]], triangles filled with cv2) onto the
     segmentation: the silhouette covers >= 98% of the mask's pixels of the hand (22/24) and of the
@@ -96,9 +107,11 @@ JOINT_TOL = 1e-6  # m
 POSE_TOL = 1e-6  # m, object centre / corners / transforms' translations
 SDF_TOL = 1e-4  # m (0.1 mm)
 SDF_NEAR = 5e-3  # m: compare distances of points within this of the surface
+OVERLAP_RIM = 5e-3  # m: rows whose nearest surface point lies this near a buried face are at the overlap
+SELF_INTERSECTION_MAX = 0.15  # share of those rows where the posed mesh overlaps itself (sign not compared)
 LABEL_NEAR = 2e-3  # m: hand points this near the hand, for the nearest-face label rate
-LABEL_MISS_MAX = 0.30  # share of those whose generating face is another finger's than the nearest
-LABEL_FAR = 5e-2  # m: every labelled point lies within this of a face of its finger
+LABEL_MISS_MAX = 0.0  # share of those whose label is not a finger of the nearest face: none (labels are the nearest face's)
+LABEL_MISS_MAX_ITEM = 0.0  # the same per returned item
 MASK_COVER_MIN = 0.98  # share of the HO mask's pixels (hand / object) inside the mesh silhouette
 IOU_OBJ_MIN = 0.9  # the object's silhouette vs its mask in the O image (unoccluded): 0.96-0.98 here
 HAND_SIL_EMPTY_MAX = 0.08  # share of the hand's silhouette that H shows as background (its rim): 2-4.5% here
@@ -228,6 +241,24 @@ def _box(points: np.ndarray) -> np.ndarray:
     return np.where(sel, hi, lo)
 
 
+def winding_number(verts: np.ndarray, faces: np.ndarray, pts: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
+    """(P,) generalised winding number (Jacobson et al. 2013) of a closed mesh at each point: 1
+    inside, 0 outside, 2 where two parts of a self-intersecting mesh overlap."""
+    tri = np.asarray(verts, np.float64)[np.asarray(faces, np.int64)]
+    pts = np.asarray(pts, np.float64)
+    out = np.zeros(len(pts))
+    step = max(1, chunk // max(1, len(tri)))
+    for i in range(0, len(pts), step):
+        q = pts[i:i + step, None, None, :]
+        a, b, c = tri[None, :, 0] - q[:, :, 0], tri[None, :, 1] - q[:, :, 0], tri[None, :, 2] - q[:, :, 0]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        det = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc + np.einsum("pfi,pfi->pf", b, c) * la
+               + np.einsum("pfi,pfi->pf", c, a) * lb)
+        out[i:i + step] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+    return out
+
+
 def _load_mesh(path: Path):
     import trimesh
 
@@ -272,6 +303,15 @@ class Truth:
         self.obj_transform[:3, :3], self.obj_transform[:3, 3] = E @ self.R_b, E @ self.t_b
         self.obj_corners = (self.rest_corners @ self.R_b.T + self.t_b) @ E
         self.vertex_fingers = _vertex_fingers(hand_model)
+        # docs/dataset_format.md "SDF samples" (SPEC §0.2): centre of the pair's joint box, 1.03 × the
+        # farthest vertex from it
+        both = np.vstack([self.hand_verts, self.obj_verts])
+        centre = (both.min(0) + both.max(0)) / 2
+        self.sdf_offset = -centre
+        self.sdf_scale = 1.0 / (1.03 * np.linalg.norm(both - centre, axis=1).max())
+        #: how far a hand sample can lie from the face it was generated from: 4 σ of the wider
+        #: perturbation (variance 0.005 normalised units²), in metres
+        self.label_reach = 4 * np.sqrt(0.005) / self.sdf_scale
 
     @cached_property
     def segm(self) -> np.ndarray:
@@ -287,15 +327,41 @@ class Truth:
 
         return cv2.imread(str(self.paths["rgb"]), cv2.IMREAD_COLOR)[:, :, ::-1]
 
-    def signed(self, which: str, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(our-convention signed distance, negative inside; the nearest triangle) to the hand or object,
-        by trimesh (whose sign is positive inside)."""
+    def buried(self, which: str) -> np.ndarray:
+        """(F,) bool: the faces whose outer side lies inside the mesh's own volume (a self-intersecting
+        mesh: posed fingers that interpenetrate). Near them "inside" has no one answer: the nearest
+        face's side (ours, trimesh's normal test) and the volume's (winding number, ray parity) differ."""
+        key = f"_buried_{which}"
+        if key not in self.__dict__:
+            mesh = self.hand if which == "hand" else self.obj
+            tri, F = mesh.triangles, len(mesh.faces)
+            # probes just outside the centre and near each corner (a face the overlap's rim crosses)
+            at = np.concatenate([mesh.triangles_center] + [0.8 * tri[:, k] + 0.2 * mesh.triangles_center for k in range(3)])
+            probe = at + 1e-5 * np.tile(mesh.face_normals, (4, 1))
+            inside = np.abs(winding_number(mesh.vertices, mesh.faces, probe)) > 0.5
+            self.__dict__[key] = inside.reshape(4, F).any(0)
+        return self.__dict__[key]
+
+    def near_overlap(self, which: str, surface_points: np.ndarray) -> np.ndarray:
+        """(P,) bool: surface points within OVERLAP_RIM of a buried face (see :meth:`buried`)."""
+        import trimesh
+
+        buried = self.buried(which)
+        if not buried.any():
+            return np.zeros(len(surface_points), bool)
+        mesh = self.hand if which == "hand" else self.obj
+        sub = trimesh.Trimesh(mesh.vertices, mesh.faces[buried], process=False)
+        return trimesh.proximity.closest_point(sub, surface_points)[1] <= OVERLAP_RIM
+
+    def signed(self, which: str, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(our-convention signed distance, negative inside; the nearest triangle; the nearest surface
+        point) to the hand or object, by trimesh (whose sign is positive inside)."""
         import trimesh
 
         mesh = self.hand if which == "hand" else self.obj
         pts = np.asarray(pts, np.float64)
-        _, _, tri = trimesh.proximity.closest_point(mesh, pts)
-        return -trimesh.proximity.signed_distance(mesh, pts), tri
+        closest, _, tri = trimesh.proximity.closest_point(mesh, pts)
+        return -trimesh.proximity.signed_distance(mesh, pts), tri, closest
 
 
 # ----------------------------------------------------------------------------------- the checks
@@ -341,24 +407,45 @@ def check_rows(tr: Truth, rows: Rows, where: str, stats: dict) -> None:
     xyz, inv = np.unique(np.round(rows.xyz, 9), axis=0, return_index=True)
     sdf_h, sdf_o, lab = rows.sdf_hand[inv], rows.sdf_obj[inv], rows.labels[inv]
     assert np.isfinite(xyz).all() and np.isfinite(sdf_h).all() and np.isfinite(sdf_o).all(), where
-    true_h, tri_h = tr.signed("hand", xyz)
-    true_o, _ = tr.signed("obj", xyz)
-    for name, got, true in (("hand", sdf_h, true_h), ("obj", sdf_o, true_o)):
+    true_h, tri_h, at_h = tr.signed("hand", xyz)
+    true_o, _, at_o = tr.signed("obj", xyz)
+    for name, got, true, at in (("hand", sdf_h, true_h, at_h), ("obj", sdf_o, true_o, at_o)):
         near = np.abs(true) < SDF_NEAR
+        mesh = tr.hand if name == "hand" else tr.obj
+        # self-intersection: rows whose nearest surface point is at the overlap's rim, or where
+        # trimesh's sign is not the volume's (winding number); there only the distance is compared
+        wn = np.zeros(len(got))
+        wn[near] = winding_number(mesh.vertices, mesh.faces, xyz[near])
+        amb = near & ((true < 0) != (wn > 0.5))
+        amb[near] |= tr.near_overlap(name, at[near])
         err = np.abs(got - true)
+        err_abs = np.abs(np.abs(got) - np.abs(true))
         s = stats.setdefault(f"sdf_{name}", {"rows": 0, "near": 0, "max_err_near": 0.0, "max_err_all": 0.0,
-                                             "sign_flips_beyond_1mm": 0})
+                                             "self_intersection_rows": 0, "max_abs_err_there": 0.0,
+                                             "outside_though_in_volume": 0, "inside_though_out_of_volume": 0})
         s["rows"] += len(got)
         s["near"] += int(near.sum())
-        s["max_err_near"] = max(s["max_err_near"], float(err[near].max()) if near.any() else 0.0)
-        s["max_err_all"] = max(s["max_err_all"], float(err.max()))
-        s["sign_flips_beyond_1mm"] += int(((np.sign(got) != np.sign(true)) & (np.abs(true) > 1e-3)).sum())
+        ok = near & ~amb
+        s["max_err_near"] = max(s["max_err_near"], float(err[ok].max()) if ok.any() else 0.0)
+        s["max_err_all"] = max(s["max_err_all"], float(err[~amb].max()))
+        s["max_abs_err_all"] = max(s.get("max_abs_err_all", 0.0), float(err_abs.max()))
+        s["sign_flips_beyond_near"] = s.get("sign_flips_beyond_near", 0) + int((~near & ((got > 0) != (true > 0))).sum())
+        s["self_intersection_rows"] += int(amb.sum())
+        s["max_abs_err_there"] = max(s["max_abs_err_there"], float(err_abs[amb].max()) if amb.any() else 0.0)
+        s["outside_though_in_volume"] += int((amb & (got > 0) & (wn > 0.5)).sum())
+        s["inside_though_out_of_volume"] += int((amb & (got <= 0) & (wn < 0.5)).sum())
         assert near.any(), f"{where}: no row within {SDF_NEAR * 1e3:.0f} mm of the {name}"
-        bad = near & (err > SDF_TOL)
+        bad = ok & (err > SDF_TOL)
         assert not bad.any(), (
-            f"{where}: {int(bad.sum())} of {int(near.sum())} rows within {SDF_NEAR * 1e3:.0f} mm of the {name} differ "
-            f"from trimesh's signed distance by more than {SDF_TOL * 1e3:.1f} mm (max {err[near].max() * 1e3:.4f} mm; "
+            f"{where}: {int(bad.sum())} of {int(ok.sum())} rows within {SDF_NEAR * 1e3:.0f} mm of the {name} differ "
+            f"from trimesh's signed distance by more than {SDF_TOL * 1e3:.1f} mm (max {err[ok].max() * 1e3:.4f} mm; "
             f"first: x={xyz[bad][0].tolist()} got {got[bad][0]:.6f} want {true[bad][0]:.6f})")
+        bad = err_abs > SDF_TOL  # the distance (unsigned) is one answer everywhere
+        assert not bad.any(), (f"{where}: {int(bad.sum())} of {len(got)} rows' |sdf to the {name}| differ from "
+                               f"trimesh's distance by more than {SDF_TOL * 1e3:.1f} mm (max {err_abs.max() * 1e3:.4f} mm)")
+        assert amb.sum() <= SELF_INTERSECTION_MAX * near.sum(), (
+            f"{where}: {int(amb.sum())} of {int(near.sum())} rows within {SDF_NEAR * 1e3:.0f} mm of the {name} lie at "
+            "its self-intersection")
     # (c) labels
     labelled = lab >= 0
     if rows.branch == "obj":
@@ -373,8 +460,9 @@ def check_rows(tr: Truth, rows: Rows, where: str, stats: dict) -> None:
     s["near"] += int(near.sum())
     miss = near & ~in_face
     s["near_other_finger"] += int(miss.sum())
+    s["max_share_other_finger"] = max(s.get("max_share_other_finger", 0.0), float(miss.sum() / max(1, near.sum())))
     assert near.sum() >= 20, f"{where}: only {int(near.sum())} labelled hand rows within {LABEL_NEAR * 1e3:.0f} mm"
-    assert miss.sum() <= LABEL_MISS_MAX * near.sum(), (
+    assert miss.sum() <= LABEL_MISS_MAX_ITEM * near.sum(), (
         f"{where}: {int(miss.sum())} of {int(near.sum())} labelled hand points within {LABEL_NEAR * 1e3:.0f} mm "
         f"name a finger none of their nearest face's vertices has (e.g. label {lab[miss][:10].tolist()}, nearest "
         f"face fingers {tri_fingers[miss][:10].tolist()})")
@@ -389,7 +477,9 @@ def check_rows(tr: Truth, rows: Rows, where: str, stats: dict) -> None:
         _, dist, _ = trimesh.proximity.closest_point(sub, xyz[pick])
         worst = max(worst, float(dist.max()))
     s["max_dist_to_own_finger"] = max(s["max_dist_to_own_finger"], worst)
-    assert worst <= LABEL_FAR, f"{where}: a labelled point lies {worst * 1e3:.2f} mm from every face of its finger"
+    s["label_reach"] = tr.label_reach
+    assert worst <= tr.label_reach, (f"{where}: a labelled point lies {worst * 1e3:.2f} mm from every face of its "
+                                     f"finger (beyond 4 σ of the perturbation, {tr.label_reach * 1e3:.1f} mm)")
 
 
 def _silhouette(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -560,6 +650,12 @@ def read_gsdf(export: Path, stage: str, tag: str) -> list[dict[str, Any]]:
     return out
 
 
+def check_norm(tr: Truth, scale: np.ndarray, offset: np.ndarray, where: str) -> None:
+    """sdf_scale / sdf_offset (norm) are the documented normalisation of our posed pair."""
+    assert abs(float(scale[0]) / tr.sdf_scale - 1) <= 1e-6, f"{where}: sdf scale {float(scale[0])} != {tr.sdf_scale}"
+    assert np.abs(np.asarray(offset, np.float64) - tr.sdf_offset).max() <= 1e-6, f"{where}: sdf offset"
+
+
 def _check_hand_poses(tr: Truth, hand_poses: np.ndarray, where: str) -> None:
     from scipy.spatial.transform import Rotation
 
@@ -571,7 +667,12 @@ def _check_hand_poses(tr: Truth, hand_poses: np.ndarray, where: str) -> None:
 
 
 def _report(name: str, stats: dict) -> None:
+    """Print a test's statistics, then the checks over all its samples."""
     print(f"\n{name}: " + json.dumps(stats, sort_keys=True))
+    lab = stats["labels"]
+    assert lab["near_other_finger"] <= LABEL_MISS_MAX * lab["near"], (
+        f"{name}: {lab['near_other_finger']} of {lab['near']} labelled hand points within {LABEL_NEAR * 1e3:.0f} mm "
+        f"of the hand name a finger none of their nearest face's vertices has (more than {LABEL_MISS_MAX:.0%})")
 
 
 def test_gsdf_format_pinned(gsdf_export, truths):
@@ -590,6 +691,7 @@ def test_gsdf_format_pinned(gsdf_export, truths):
             check_object_pose(tr, s["obj_transform"], s["obj_center_3d"], s["obj_corners_3d"], s["obj_rest_corners_3d"], where)
             _check_hand_poses(tr, s["hand_poses"], where)
             check_meshes(tr, s["mesh_hand_path"], s["mesh_obj_path"], where, stats)
+            check_norm(tr, s["sdf_scale"], s["sdf_offset"], where) if stage == "train" else None
             if stage != "train":
                 continue
             wrist = s["hand_joints_3d"][0]
@@ -610,7 +712,7 @@ def check_cross_labels(tr: Truth, path: Path, scale, offset, where: str, stats: 
     lab = np.concatenate([d["lab_pos_other"][:, 0], d["lab_neg_other"][:, 0]])
     dist = np.abs(np.concatenate([d["pos_other"][:, 0], d["neg_other"][:, 0]])) / float(scale[0])
     near = dist < SDF_NEAR
-    _, tri = tr.signed("hand", xyz[near])
+    _, tri, _ = tr.signed("hand", xyz[near])
     fingers = tr.vertex_fingers[tr.hand_faces[tri]]
     ok = (fingers == lab[near][:, None]).any(1)
     s = stats.setdefault("cross_labels", {"near": 0, "not_in_nearest_face": 0})
@@ -642,6 +744,7 @@ def test_alignsdf_format_pinned(alignsdf_export, truths):
         norm = _npz(d / "norm" / f"{key}.npz")
         assert norm["scale"].dtype == np.float32 and norm["scale"].shape == (1,), where
         assert norm["offset"].dtype == np.float32 and norm["offset"].shape == (3,), where
+        check_norm(tr, norm["scale"], norm["offset"], where)
         joints = meta["coords_3d"].astype(np.float32) @ E.astype(np.float32)  # torch.mm(cam_extr, ·)
         corners = np.asarray(meta["obj_corners_3d"], np.float32) @ E.astype(np.float32)
         rest = np.asarray(meta["obj_rest_corners_3d"], np.float32) @ E.astype(np.float32)

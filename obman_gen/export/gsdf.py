@@ -66,8 +66,10 @@ def _list(a: np.ndarray) -> list:
 def index_files(annotations: list[dict[str, Any]]) -> tuple[dict[str, Any], list[str]]:
     """(the COCO document, the split list) of one stage's annotations, sorted by id."""
     anns = sorted(annotations, key=lambda a: a["id"])
+    # No "categories": with it pycocotools indexes every annotation by a category_id, which gSDF's
+    # own files do not have either.
     doc = {"images": [{"id": a["image_id"], "file_name": f"{a['image_id']:08d}"} for a in anns],
-           "annotations": anns, "categories": [{"id": 1, "name": "hand_object"}]}
+           "annotations": anns}
     return doc, [f"{a['id']:08d}" for a in anns]
 
 

@@ -218,6 +218,230 @@ def max_unsigned_distance(points: np.ndarray, verts: np.ndarray, faces: np.ndarr
     return best
 
 
+def _sq(x: np.ndarray) -> np.ndarray:
+    """Squared norms of the rows (last axis, of length 3)."""
+    return x[..., 0] * x[..., 0] + x[..., 1] * x[..., 1] + x[..., 2] * x[..., 2]
+
+
+def _first_min(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Index of the first minimum of each contiguous run of ``values`` (the runs start at ``starts``)."""
+    counts = np.diff(np.r_[starts, len(values)])
+    hit = np.flatnonzero(values == np.repeat(np.minimum.reduceat(values, starts), counts))
+    run = np.repeat(np.arange(len(starts)), counts)[hit]
+    return hit[np.r_[True, run[1:] != run[:-1]]]
+
+
+class TriangleBVH:
+    """Exact closest points on one triangle mesh: :class:`~obman_gen.geometry.distance.TriangleSearch`'s
+    contract (:meth:`closest` gives the same distances; where faces tie, it may name another of
+    them), built for tens of thousands of query points spread through a volume, most of them
+    centimetres from the surface.
+
+    The triangles are sorted into a balanced binary tree of axis-aligned boxes (median splits of
+    the centroids along the widest axis; leaves of at most ``leaf`` triangles). A query, for all
+    points at once:
+
+    1. bounds each point's distance from above by the triangle of its nearest centroid (KD-tree),
+       measured exactly;
+    2. descends the tree level by level, keeping the boxes nearer than that bound;
+    3. in the leaves, bounds each triangle from below by its box in its own frame (normal, longest
+       edge, their cross product), which is tight for the long thin triangles of revolved objects
+       where a bounding ball is not; steps 2-3 run in float32 against a bound widened by float32's
+       rounding;
+    4. gives the survivors their exact distance as plane distance plus the in-plane distance to the
+       triangle (cheap, no closest-feature bookkeeping), keeps those below the best so far, and
+       measures them with :func:`~obman_gen.geometry.distance.closest_point_weights` in order,
+       to get the closest point and its feature for the sign.
+
+    A candidate is dropped once its distance is not below the best by a relative 1e-12, so the
+    distance is exact to that and to rounding; ties go to the first found. Points go through in
+    chunks, so that the temporaries stay small.
+    """
+
+    CHUNK = 4096  # points per pass: bounds the temporaries to a few MB
+    ROUNDS = 3  # ordered rounds before the remaining candidates are measured together
+
+    def __init__(self, verts: np.ndarray, faces: np.ndarray, leaf: int = 8):
+        """``verts`` (V,3) float, ``faces`` (F,3) int, F >= 1; ``leaf`` >= 2 triangles per leaf."""
+        self.verts = np.asarray(verts, np.float64)
+        self.faces = np.asarray(faces, np.int64)
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3 or not len(self.faces):
+            raise ValueError(f"faces must be (F,3) with F >= 1, got {self.faces.shape}")
+        self.tri = tri = self.verts[self.faces]  # (F,3,3)
+        n_faces = len(tri)
+        cen = tri.mean(axis=1)
+        self.centroids = cKDTree(cen)
+        # The triangle's own frame: unit normal, unit longest edge, their cross product (zero
+        # rows for a degenerate triangle, whose bound then only gets looser, never wrong).
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        normal = np.cross(b - a, c - a)
+        length = np.linalg.norm(normal, axis=1, keepdims=True)
+        normal = np.where(length > 0, normal / np.where(length > 0, length, 1.0), 0.0)
+        edges = np.stack([b - a, c - b, a - c], axis=1)
+        e1 = edges[np.arange(n_faces), np.argmax(np.linalg.norm(edges, axis=2), axis=1)]
+        e1 = e1 / np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-300)
+        frame = np.stack([normal, e1, np.cross(normal, e1)], axis=1)  # (F,3,3) rows
+        local = np.einsum("fkd,fjd->fkj", tri, frame)  # corners in the frame
+        flo, fhi = local.min(axis=1), local.max(axis=1)
+        # float64, per triangle: the frame, the plane's offset along the normal and the corners'
+        # in-plane coordinates, for step 4. A sliver's frame is not quite orthonormal nor its corners
+        # quite in its plane: it gets distance 0 there, so that only closest_point_weights judges it.
+        self.frame, self.plane = frame, local[:, 0, 0]
+        self.corners2d = np.ascontiguousarray(local[:, :, 1:])  # (F,3,2)
+        size = np.linalg.norm(edges, axis=2).max(axis=1)
+        self.rough = ((np.abs(local[:, :, 0] - local[:, :1, 0]).max(axis=1) > 1e-12 * size)
+                      | (np.abs(_dot(normal, e1)) > 1e-12) | (length[:, 0] == 0))
+
+        self.depth = depth = max(0, int(np.ceil(np.log2(n_faces / max(leaf, 2)))))
+        order = np.arange(n_faces)
+        starts, ends = np.array([0]), np.array([n_faces])
+        lo, hi = tri.min(axis=1), tri.max(axis=1)
+        self.boxes = []  # per level: (2**level, 2, 3) [centre, half extent], float32
+        for level in range(depth + 1):
+            blo, bhi = np.minimum.reduceat(lo[order], starts), np.maximum.reduceat(hi[order], starts)
+            self.boxes.append(np.stack([(blo + bhi) / 2, (bhi - blo) / 2], axis=1).astype(np.float32))
+            if level == depth:
+                break
+            run = np.repeat(np.arange(len(starts)), ends - starts)
+            cc = cen[order]
+            axis = np.argmax(np.maximum.reduceat(cc, starts) - np.minimum.reduceat(cc, starts), axis=1)
+            order = order[np.lexsort((cc[np.arange(n_faces), axis[run]], run))]
+            mid = starts + (ends - starts + 1) // 2
+            starts, ends = np.stack([starts, mid], 1).reshape(-1), np.stack([mid, ends], 1).reshape(-1)
+        assert (ends > starts).all()
+        width = int((ends - starts).max())
+        slot = starts[:, None] + np.arange(width)
+        self.leaf_tri = order[np.minimum(slot, (ends - 1)[:, None])]  # (L,W)
+        # Per leaf slot, contiguous by leaf, float32: the frame's rows, (L,3W,3) to project with one
+        # matmul, and the box in that frame; a padding slot's box is empty (+inf, -inf).
+        pad = (slot >= ends[:, None])[:, :, None]
+        self.leaf_frame = np.ascontiguousarray(frame[self.leaf_tri].reshape(len(slot), -1, 3), np.float32)
+        self.leaf_lo = np.where(pad, np.inf, flo[self.leaf_tri]).astype(np.float32)
+        self.leaf_hi = np.where(pad, -np.inf, fhi[self.leaf_tri]).astype(np.float32)
+        self.extent = float(np.abs(self.verts).max())
+
+    def _measure(self, p: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact (distance, region, closest point) of points p (N,3) to triangles t (N,)."""
+        tri = np.take(self.tri, t, axis=0)
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        v, w, region = closest_point_weights(p, a, b, c)
+        q = a + (b - a) * v[:, None] + (c - a) * w[:, None]
+        return np.sqrt(_sq(p - q)), region, q
+
+    def _plane_distance_sq(self, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """(N,) squared distance of points p (N,3) to triangles t (N,), as the squared distance to the
+        plane plus that of the in-plane projection to the triangle (2D: zero inside, else the nearest
+        edge). Equal to the exact distance up to rounding; cheaper than the region bookkeeping of
+        :func:`closest_point_weights`, which only the winners need."""
+        local = np.matmul(np.take(self.frame, t, axis=0), p[:, :, None])[:, :, 0]
+        h = local[:, 0] - np.take(self.plane, t)
+        x, y = local[:, 1], local[:, 2]
+        c = np.take(self.corners2d, t, axis=0)
+        (ax, ay), (bx, by), (cx, cy) = c[:, 0].T, c[:, 1].T, c[:, 2].T
+        orient = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        inside = np.ones(len(t), bool)
+        edge = np.full(len(t), np.inf)
+        for ux, uy, vx, vy in ((ax, ay, bx, by), (bx, by, cx, cy), (cx, cy, ax, ay)):
+            ex, ey, wx, wy = vx - ux, vy - uy, x - ux, y - uy
+            inside &= (ex * wy - ey * wx) * orient >= 0
+            ee = ex * ex + ey * ey
+            s = np.clip((wx * ex + wy * ey) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+            dx, dy = wx - s * ex, wy - s * ey
+            edge = np.minimum(edge, dx * dx + dy * dy)
+        return np.where(np.take(self.rough, t), 0.0, h * h + np.where(inside, 0.0, edge))
+
+    def _chunk(self, p: np.ndarray) -> tuple[np.ndarray, ...]:
+        n = len(p)
+        face = self.centroids.query(p)[1].astype(np.int64)  # step 1
+        dist, region, point = self._measure(p, face)
+        # Boxes are tested in float32 (half the memory traffic), against the bound widened by the
+        # float32 rounding of coordinates of this size.
+        slack = 1e-5 * max(self.extent, float(np.abs(p).max()))
+        loose = ((dist + slack) ** 2).astype(np.float32)
+        p32 = p.astype(np.float32)
+        # Step 2: the top levels densely, then each kept box's two children.
+        top = min(3, self.depth)
+        pi = np.repeat(np.arange(n), 2 ** top)
+        node = np.tile(np.arange(2 ** top), n)
+        box, q = np.take(self.boxes[top], node, axis=0), np.take(p32, pi, axis=0)
+        keep = _sq(np.maximum(np.abs(q - box[:, 0]) - box[:, 1], 0)) < loose[pi]
+        pi, node = pi[keep], node[keep]
+        for level in range(top + 1, self.depth + 1):
+            child = (2 * node)[:, None] + np.array([0, 1])
+            box = np.take(self.boxes[level], child, axis=0)  # (M,2,2,3)
+            q = np.take(p32, pi, axis=0)[:, None]
+            i, j = np.nonzero(_sq(np.maximum(np.abs(q - box[:, :, 0]) - box[:, :, 1], 0)) < loose[pi][:, None])
+            pi, node = pi[i], child[i, j]
+        # Leaves (step 3): each triangle's box in its own frame.
+        q = np.take(p32, pi, axis=0)
+        local = np.matmul(np.take(self.leaf_frame, node, axis=0), q[:, :, None]).reshape(len(node), -1, 3)
+        gap = (np.maximum(np.take(self.leaf_lo, node, axis=0) - local, 0)
+               + np.maximum(local - np.take(self.leaf_hi, node, axis=0), 0))
+        lower = _sq(gap)
+        i, j = np.nonzero(lower < loose[pi][:, None])  # a padding slot's empty box never passes
+        pi, ti = pi[i], self.leaf_tri[node[i], j]  # point-major
+        # Step 4: the survivors' distances, then the exact measure of those that can still win.
+        lower = self._plane_distance_sq(np.take(p, pi, axis=0), ti)
+        keep = lower < np.take(dist, pi) ** 2 * (1 - 1e-12)
+        pi, ti, lower = pi[keep], ti[keep], lower[keep]
+        for r in range(self.ROUNDS + 1):
+            if not len(pi):
+                break
+            starts = np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]])
+            sel = _first_min(lower, starts) if r < self.ROUNDS else np.arange(len(pi))
+            k, t = pi[sel], ti[sel]
+            d, reg, q = self._measure(np.take(p, k, axis=0), t)
+            if r == self.ROUNDS:  # several per point: each point's first minimum
+                best = _first_min(d, np.flatnonzero(np.r_[True, k[1:] != k[:-1]]))
+                k, t, d, reg, q = k[best], t[best], d[best], reg[best], q[best]
+            better = d < dist[k]
+            k = k[better]
+            dist[k], face[k], region[k], point[k] = d[better], t[better], reg[better], q[better]
+            rest = np.ones(len(pi), bool)
+            rest[sel] = False
+            rest &= lower < np.take(dist, pi) ** 2 * (1 - 1e-12)
+            pi, ti, lower = pi[rest], ti[rest], lower[rest]
+        return dist, face, region, point
+
+    def closest(self, points: np.ndarray) -> Closest:
+        """The exact closest point of the mesh to each of ``points`` (P,3), in the mesh's units."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        parts = [self._chunk(p[s:s + self.CHUNK]) for s in range(0, len(p), self.CHUNK)]
+        if not parts:
+            return Closest(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int8), np.zeros((0, 3)))
+        return Closest(*(np.concatenate(x) for x in zip(*parts)))
+
+
+def canonical_faces(closest: Closest, faces: np.ndarray) -> np.ndarray:
+    """(P,) the lowest-numbered face among those sharing each point's closest feature.
+
+    Where the closest point is an edge or a vertex, every face on it is equally near (a whole wedge
+    of space outside a convex edge is), and which one a search reports depends on its order and
+    on rounding. Per-face values looked up at the closest face (labels) need one answer: the
+    closest face of a face-interior point, else the smallest index among the faces on that edge
+    (``EDGE_*``) or around that vertex (``VERT_*``)."""
+    faces = np.asarray(faces, np.int64)
+    out = np.asarray(closest.face, np.int64).copy()
+    corners = faces[out]  # (P,3) vertices of each reported face
+    n_verts = int(faces.max()) + 1
+    # the lowest face around each vertex, and on each edge (keyed by its sorted vertex pair)
+    lowest_at_vertex = np.full(n_verts, len(faces), np.int64)
+    np.minimum.at(lowest_at_vertex, faces.reshape(-1), np.repeat(np.arange(len(faces)), 3))
+    edge_keys = np.sort(np.concatenate([faces[:, [1, 2]], faces[:, [2, 0]], faces[:, [0, 1]]]), axis=1)
+    edge_ids = edge_keys[:, 0] * n_verts + edge_keys[:, 1]
+    order = np.lexsort((np.tile(np.arange(len(faces)), 3), edge_ids))
+    uniq, first = np.unique(edge_ids[order], return_index=True)
+    lowest_on_edge = np.tile(np.arange(len(faces)), 3)[order][first]
+    for code, (i, j) in ((EDGE_BC, (1, 2)), (EDGE_AC, (0, 2)), (EDGE_AB, (0, 1))):
+        on = closest.region == code
+        key = np.sort(corners[on][:, [i, j]], axis=1)
+        out[on] = lowest_on_edge[np.searchsorted(uniq, key[:, 0] * n_verts + key[:, 1])]
+    for code, k in ((VERT_A, 0), (VERT_B, 1), (VERT_C, 2)):
+        on = closest.region == code
+        out[on] = lowest_at_vertex[corners[on, k]]
+    return out
+
+
 def pseudonormals(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Angle-weighted pseudonormals (Bærentzen & Aanæs 2005): unit face normals (F,3), the normals of
     each face's edges bc, ca, ab (F,3,3; the sum of the faces sharing the edge) and vertex normals (V,3)
