@@ -3,14 +3,19 @@ embedded right hand in a grasp posture, touching a procedural object at the palm
 and the split of that time into its stages.
 
 The thread pools are pinned to one thread before numpy is imported. ``--reference`` also times
-``TriangleSearch`` (the general exact search) on the same queries, for comparison.
+``TriangleSearch`` (the general exact search) on the same queries, for comparison. ``--render N``
+also renders an N-sample 256² shard (body off, one spawned worker, Cycles on every core) with
+``render.sdf_samples`` off and on, and prints the seconds per sample each way: the render-time cost
+of writing the SDF files on the annotations' background thread. ``--export`` times
+``obman-gen export --format gsdf`` of that shard (one worker): seconds per sample, SDF included.
 """
 from __future__ import annotations
 
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-             "VECLIB_MAXIMUM_THREADS"):
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+               "VECLIB_MAXIMUM_THREADS")
+for _var in THREAD_VARS:
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
@@ -18,8 +23,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from obman_gen.geometry.distance import TriangleSearch, signed_closest, signed_distance  # noqa: E402
-from obman_gen.geometry.sdf_sampling import (TriangleBVH, normalise, sample_pair, sdf_normalisation,  # noqa: E402
+from obman_gen.geometry.distance import TriangleBVH, TriangleSearch, signed_closest, signed_distance  # noqa: E402
+from obman_gen.geometry.sdf_sampling import (normalise, sample_pair, sdf_normalisation,  # noqa: E402
                                              sdf_sample_points)
 from obman_gen.hand import load_hand_model  # noqa: E402
 from obman_gen.hand.face_labels import face_labels  # noqa: E402
@@ -117,11 +122,49 @@ def measure(repeats: int = 3, reference: bool = False) -> dict:
     return out
 
 
+def render_figures(n: int, export: bool) -> None:
+    """Render an n-sample shard without and with render.sdf_samples (and export the first with --export)."""
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_render import plan_reduced, render_config
+
+    from obman_gen.export.run import export_sdf_dataset
+    from render.shard import render_shard
+
+    for var in THREAD_VARS:  # the spawned render worker uses every core, as in a real render
+        os.environ.pop(var, None)
+    with tempfile.TemporaryDirectory(prefix="bench_sdf_render_") as tmp:
+        man = plan_reduced(Path(tmp))
+        per = {}
+        for sdf in (False, True):
+            ds = Path(tmp) / f"ds_sdf{int(sdf)}"
+            s = render_shard(render_config(man, ds, n, 256, body=False, extra=(f"render.sdf_samples={str(sdf).lower()}",)),
+                             0, progress=False)
+            per[sdf] = s.seconds / max(s.rendered, 1)
+            print(f"render {n} samples at 256², body off, render.sdf_samples={str(sdf).lower()}: "
+                  f"{per[sdf]:.2f} s/sample ({s.rendered} rendered, worker start included)")
+        print(f"render-time SDF files (2 x 20000 points): {per[True] - per[False]:+.2f} s/sample")
+        if export:
+            t0 = time.perf_counter()
+            summary = export_sdf_dataset(Path(tmp) / "ds_sdf0", Path(tmp) / "gsdf", "gsdf")
+            wall = time.perf_counter() - t0
+            print(f"export --format gsdf of that shard, 1 worker: {wall / max(summary.exported, 1):.2f} s/sample "
+                  f"({summary.exported} samples, SDF computed: {summary.exported - summary.sdf_reused})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--reference", action="store_true", help="also time TriangleSearch on the same queries")
+    ap.add_argument("--render", type=int, default=0, metavar="N", help="also time an N-sample render with and "
+                                                                     "without render.sdf_samples")
+    ap.add_argument("--export", action="store_true", help="with --render: also time the gsdf export of that shard")
     args = ap.parse_args()
+    if args.render:
+        render_figures(args.render, args.export)
     r = measure(args.repeats, args.reference)
     print(f"sdf samples per sample, 1 thread, 2 x 20000 points, embedded hand (1552 faces) in 'power' posture; "
           f"load average {', '.join(f'{x:.2f}' for x in r['load_avg'])}")

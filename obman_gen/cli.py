@@ -436,7 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--out", help="the .rrd file (default DATASET/view_<split>_<index>.rrd)")
         if name == "export":
             sp.add_argument("dataset", help="dataset folder")
-            sp.add_argument("--format", required=True, choices=("gsdf", "alignsdf", "webdataset"))
+            sp.add_argument("--format", required=True, choices=("gsdf", "alignsdf", "ihoi", "webdataset"))
             sp.add_argument("--out", required=True, help="output folder (a rerun with the same options resumes)")
             sp.add_argument("--split", action="append", choices=("train", "val", "test"),
                             help="only this split (repeatable; default: every split present)")

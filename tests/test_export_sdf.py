@@ -180,3 +180,30 @@ def test_left_hands_are_left_out_and_counted(without_sdf, tmp_path):
     s = export_sdf_dataset(other, tmp_path / "out", "gsdf", n_points=POINTS)
     assert s.exported == 2 and s.left_out == {"left hand (the reader models right hands only)": 1}
     assert json.loads((tmp_path / "out" / "splits" / "train_all.json").read_text()) == ["00000000", "00000001"]
+
+
+def test_verify_checks_the_render_time_sdf_files(rendered, tmp_path):
+    """verify accepts the SDF files as written and names a distance shifted by 1 mm, a file that is
+    missing beside the others, and pos rows that hold an inside point."""
+    from obman_gen.atomic import write_bytes
+    from obman_gen.dataset.npz import npz_bytes
+    from obman_gen.dataset.verify import verify_dataset
+
+    assert verify_dataset(rendered).ok
+    bad = tmp_path / "bad"
+    shutil.copytree(rendered, bad)
+    p = sdf_paths(bad, "train", 0)
+    f = read_npz(p["sdf_obj"])
+    scale = float(read_npz(p["sdf_norm"])["scale"][0])
+    f["neg"][:, 3] -= np.float32(1e-3 * scale)  # 1 mm deeper: still neg
+    write_bytes(p["sdf_obj"], npz_bytes(f))
+    p1 = sdf_paths(bad, "train", 1)
+    p1["sdf_hand"].unlink()
+    p2 = sdf_paths(bad, "train", 2)
+    g = read_npz(p2["sdf_hand"])
+    g["pos"][0, 3] = -0.01
+    write_bytes(p2["sdf_hand"], npz_bytes(g))
+    probs = verify_dataset(bad).problems
+    assert any("train/00000000" in x and "object mesh off by" in x for x in probs), probs
+    assert any("train/00000001" in x and "without ['sdf_hand']" in x for x in probs), probs
+    assert any("train/00000002" in x and "pos holds sdf <= 0" in x for x in probs), probs

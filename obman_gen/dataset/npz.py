@@ -31,17 +31,19 @@ class NpzError(ValueError):
     """An ``.npz`` that is not what it claims; the message names the member and the problem."""
 
 
-def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
-    """An uncompressed ``.npz`` (what ``np.load`` reads, ``allow_pickle=False``) with fixed zip
-    headers, arrays in the given order, C order: the same bytes for the same arrays."""
+def npz_bytes(arrays: dict[str, np.ndarray], compress: bool = False) -> bytes:
+    """An ``.npz`` (what ``np.load`` reads, ``allow_pickle=False``) with fixed zip headers, arrays in
+    the given order, C order: the same bytes for the same arrays. ``compress``: deflate each member
+    (level 1; ``numpy.savez_compressed``'s format), the same bytes for the same arrays and zlib."""
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+    with zipfile.ZipFile(buf, "w", compression=method, compresslevel=1 if compress else None) as zf:
         for name, value in arrays.items():
             a = np.asarray(value, order="C")  # (ascontiguousarray would make a 0-d array 1-d)
             npy = io.BytesIO()
             np.lib.format.write_array(npy, a, allow_pickle=False)
             info = zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_DATE)
-            info.compress_type, info.create_system, info.external_attr = zipfile.ZIP_STORED, 3, 0o644 << 16
+            info.compress_type, info.create_system, info.external_attr = method, 3, 0o644 << 16
             zf.writestr(info, npy.getvalue())
     return buf.getvalue()
 

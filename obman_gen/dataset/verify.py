@@ -34,7 +34,7 @@ from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, s
 from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.layout import (ALLOWED_LABELS, BOX_KEYS, CONTACT_KEYS, HAND_LABELS, HAND_MODEL_DIR,
                                       KEYPOINT_ORDER, LABEL_OBJECT, REQUIRED_META_KEYS, SPLITS, VISIBILITY_KEYS,
-                                      hand_model_file, hand_model_source, sample_paths)
+                                      hand_model_file, hand_model_source, sample_paths, sdf_paths)
 from obman_gen.dataset.writer import read_meta
 from obman_gen.safe_pickle import safe_load
 
@@ -165,6 +165,11 @@ def depth_segm_tolerance(width: int) -> float:
 CONTACT_STRIDE = 8
 #: Recomputed contact distances may differ from the stored float32 ones by this much (m).
 CONTACT_TOL_M = 1e-5
+#: SDF files: rows rechecked per file, and how far (m) a stored distance may be from the exact one
+#: (float32 coordinates in a frame of about 0.2 m move a distance by ~1e-8 m; a wrong mesh by mm).
+SDF_CHECKS = 200
+SDF_TOL = 1e-5
+MESH_NAMES = {"sdf_hand": "hand", "sdf_obj": "object"}
 #: verts_3d and coords_3d may differ from the hand model posed by the meta's pose by this much (m):
 #: float32 storage moves them by about 1e-7 m; a swapped finger by centimetres.
 HAND_TOL_M = 1e-4
@@ -353,6 +358,55 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
     return probs
 
 
+def check_sdf_samples(root: Path, split: str, index: int, where: str, meta: dict[str, Any], model_hand,
+                      obj_v: np.ndarray, obj_f: np.ndarray) -> list[str]:
+    """A sample's render-time SDF files (docs/dataset_format.md, "SDF samples"), when it has them:
+    the arrays and their dtypes, pos > 0 ≥ neg, the normalisation of its own meshes, and a spot check
+    of the stored distances (to both meshes) against the exact signed distance."""
+    from obman_gen.dataset.npz import NpzError, read_npz
+    from obman_gen.export.posed import E, hand_mesh
+    from obman_gen.geometry.distance import signed_distance
+    from obman_gen.geometry.sdf_sampling import SDF_KEYS, normalise, sdf_normalisation
+
+    paths = sdf_paths(root, split, index)
+    have = [k for k, v in paths.items() if v.is_file()]
+    if not have:
+        return []
+    if len(have) < 3:
+        return [f"{where}: SDF files {sorted(have)} without {sorted(set(paths) - set(have))}"]
+    try:
+        files = {k: read_npz(v) for k, v in paths.items()}
+    except NpzError as exc:
+        return [f"{where}: {exc}"]
+    probs = []
+    hand_v = np.asarray(meta["verts_3d"], np.float64) @ E
+    obj_cv = (obj_v @ np.asarray(meta["affine_transform"], np.float64)[:3, :3].T
+              + np.asarray(meta["affine_transform"], np.float64)[:3, 3]) @ E
+    offset, scale = sdf_normalisation(hand_v, obj_cv)
+    norm = files["sdf_norm"]
+    if not (np.allclose(norm.get("offset", np.nan), offset, atol=1e-6)
+            and np.allclose(norm.get("scale", np.nan), scale, rtol=1e-6)):
+        probs.append(f"{where}: {paths['sdf_norm']}: offset/scale are not the normalisation of the posed meshes")
+    hand_f = hand_mesh(model_hand).faces
+    meshes = {"sdf_hand": (normalise(hand_v, offset, scale), hand_f), "sdf_obj": (normalise(obj_cv, offset, scale), obj_f)}
+    for key, other in (("sdf_hand", "sdf_obj"), ("sdf_obj", "sdf_hand")):
+        f = files[key]
+        wrong = [k for k in SDF_KEYS if k not in f or f[k].dtype != (np.float32 if "lab" not in k else np.int32)]
+        if wrong:
+            probs.append(f"{where}: {paths[key]}: keys {wrong} missing or of another dtype")
+            continue
+        if not ((f["pos"][:, 3] > 0).all() and (f["neg"][:, 3] <= 0).all()):
+            probs.append(f"{where}: {paths[key]}: pos holds sdf <= 0 or neg sdf > 0")
+        rows = np.concatenate([f["pos"], f["neg"]])[::max(1, (len(f["pos"]) + len(f["neg"])) // SDF_CHECKS)]
+        other_sd = np.concatenate([f["pos_other"], f["neg_other"]])[::max(1, (len(f["pos"]) + len(f["neg"])) // SDF_CHECKS)]
+        for name, mesh, stored in ((key, meshes[key], rows[:, 3]), (other, meshes[other], other_sd[:, 0])):
+            e = np.abs(signed_distance(rows[:, :3].astype(np.float64), *mesh) - stored).max()
+            if e > SDF_TOL * scale:
+                probs.append(f"{where}: {paths[key]}: distances to the {MESH_NAMES[name]} mesh off by up to "
+                             f"{e / scale * 1e3:.3f} mm")
+    return probs
+
+
 def check_reprojection(where: str, meta: dict[str, Any], K: np.ndarray) -> list[str]:
     """``coords_2d`` is the projection of ``coords_3d`` with ``K`` (CV frame = diag(1,-1,-1) · Blender's)."""
     X = np.asarray(meta["coords_3d"], dtype=np.float64) * np.array([1.0, -1.0, -1.0])
@@ -538,6 +592,7 @@ def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expec
     if model_hand is not None:  # the added annotations are checked against the hand's mesh
         probs += check_added_annotations(root, where, meta, segm[..., 0], segm[..., 2],
                                          None if exr is None else exr["HO"], v, obj_f, model_hand)
+        probs += check_sdf_samples(root, split, index, where, meta, model_hand, v, obj_f)
     return probs
 
 
