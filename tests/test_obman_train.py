@@ -55,6 +55,7 @@ import numpy as np
 import pytest
 
 from obman_gen.loader.transforms import center_scale_from_mask, center_scale_from_points
+from consumers import consumer_checkout
 from tiny_pipeline import render_shard0, shard_cfg
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,15 +77,7 @@ pytestmark = [
 
 
 def _checkout(env: str, marker: str, repo: str) -> Path:
-    value = os.environ.get(env)
-    if not value:
-        pytest.skip(f"{env} is not set: point it at a checkout of github.com/{repo} "
-                    f"(git clone https://github.com/{repo}; tested at {TESTED_AT[repo][:12]}) to run its reader "
-                    "on our data")
-    path = Path(value).expanduser().resolve()
-    if not (path / marker).is_file():
-        pytest.fail(f"{env}={value}: no {marker} there; it must be a checkout of github.com/{repo}")
-    return path
+    return consumer_checkout(env, repo, marker, TESTED_AT[repo], " to run its reader on our data")
 
 
 @contextmanager

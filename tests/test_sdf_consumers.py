@@ -85,6 +85,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from consumers import consumer_checkout
+
 ROOT = Path(__file__).resolve().parents[1]
 CHECK = Path(__file__).with_name("sdf_consumer_check.py")
 ENV_GSDF, ENV_ALIGN, ENV_PY = "OBMAN_GEN_GSDF", "OBMAN_GEN_ALIGNSDF", "OBMAN_GEN_SDF_PYTHON"
@@ -128,14 +130,8 @@ def _consumer(env: str, repo: str) -> tuple[Path, str]:
     how_py = (f"{ENV_PY}: a Python with their dependencies (python3.11 -m venv V && V/bin/pip install torch "
               "torchvision kornia 'numpy<1.24' opencv-python-headless lmdb loguru pycocotools yacs trimesh scipy "
               "tqdm scikit-image scikit-learn plyfile)")
-    value = os.environ.get(env)
-    if not value:
-        pytest.skip(f"{env} is not set: point it at a checkout of github.com/{repo} (git clone "
-                    f"https://github.com/{repo}; tested at {TESTED_AT[repo][:12]}), and {how_py}, to run its "
-                    "dataset class on our export")
-    path = Path(value).expanduser().resolve()
-    if not (path / MARKERS[repo]).is_file():
-        pytest.fail(f"{env}={value}: no {MARKERS[repo]} there; it must be a checkout of github.com/{repo}")
+    path = consumer_checkout(env, repo, MARKERS[repo], TESTED_AT[repo],
+                             f", and {how_py}, to run its dataset class on our export")
     py = os.environ.get(ENV_PY)
     if not py:
         pytest.skip(f"{ENV_PY} is not set: {how_py}")

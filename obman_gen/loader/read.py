@@ -50,6 +50,17 @@ CV_FROM_BLENDER = np.array([1.0, -1.0, -1.0], np.float32)  # diag(1,-1,-1), as a
 _CODES = np.arange(256, dtype=np.uint8)
 
 
+def check_options(mode: str, crop: str, fields: tuple[str, ...] | list[str]) -> None:
+    """Raise ValueError naming the first of ``mode``, ``crop`` or ``fields`` a reader does not know."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
+    if crop not in CROPS:
+        raise ValueError(f"crop must be one of {CROPS}, got {crop!r}")
+    unknown = [f for f in fields if f not in FIELDS]
+    if unknown:
+        raise ValueError(f"fields must be among {sorted(FIELDS)}, got {unknown}")
+
+
 def default_intrinsics(width: int, height: int) -> np.ndarray:
     """ObMan's K (focal 480 px, principal point at the centre for 256×256), scaled with the width."""
     f = 480.0 * width / 256.0
@@ -104,13 +115,7 @@ class SampleReader:
                  segmented_depth: bool = False, preload_meta: bool = True,
                  center_jitter: float = 0.1, scale_jitter: float = 0.15,
                  fields: tuple[str, ...] | list[str] = ()) -> None:
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
-        if crop not in CROPS:
-            raise ValueError(f"crop must be one of {CROPS}, got {crop!r}")
-        unknown = [f for f in fields if f not in FIELDS]
-        if unknown:
-            raise ValueError(f"fields must be among {sorted(FIELDS)}, got {unknown}")
+        check_options(mode, crop, fields)
         self.fields = tuple(fields)
         self.root, self.split, self.mode, self.crop = Path(root), split, mode, crop
         self.split_dir = self.root / split

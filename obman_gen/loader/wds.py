@@ -76,7 +76,7 @@ from obman_gen.dataset.layout import REQUIRED_META_KEYS
 from obman_gen.loader.errors import ObManSampleError
 from obman_gen.loader.io import structure_problem
 from obman_gen.loader.index import ARRAY_FIELDS, FLOAT_FIELDS, STR_FIELDS, parse_meta
-from obman_gen.loader.read import CROPS, FIELDS, MODES, SampleReader
+from obman_gen.loader.read import FIELDS, MODES, SampleReader, check_options
 
 FORMAT_VERSION = 1
 #: The extension of each member (without the sample key), in the order the writer puts them.
@@ -328,13 +328,7 @@ class _ShardReader(SampleReader):
                  segmented_depth: bool = False, center_jitter: float = 0.1, scale_jitter: float = 0.15,
                  fields: tuple[str, ...] | list[str] = (), epoch: int = 0) -> None:
         # The same validation and attributes as SampleReader.__init__, minus everything that touches files.
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
-        if crop not in CROPS:
-            raise ValueError(f"crop must be one of {CROPS}, got {crop!r}")
-        unknown = [f for f in fields if f not in FIELDS]
-        if unknown:
-            raise ValueError(f"fields must be among {sorted(FIELDS)}, got {unknown}")
+        check_options(mode, crop, fields)
         self.fields, self.mode, self.crop = tuple(fields), mode, crop
         self.image_size = (image_size, image_size) if isinstance(image_size, int) else \
             (None if image_size is None else (int(image_size[0]), int(image_size[1])))
