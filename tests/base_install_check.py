@@ -2,8 +2,8 @@
 
 Reads every sample of a dataset with ``obman_gen.data.read_sample`` for each case of the reference
 (an .npz written by the main environment from ``ObManDataset``), compares keys, types, dtypes,
-shapes and values, runs ``obman-gen verify --json`` and ``obman-gen report``, and prints one JSON
-summary on stdout. Standalone on purpose: it imports nothing from tests/.
+shapes and values, runs ``obman-gen verify --json``, ``obman-gen report`` and the gsdf and
+webdataset exports (the sha256 of every file they write), and prints one JSON summary on stdout. Standalone on purpose: it imports nothing from tests/.
 
 usage: python base_install_check.py DATASET REFERENCE.npz WORKDIR
 """
@@ -102,8 +102,26 @@ def main(argv: list[str]) -> int:
     res = run_cli(["report", str(dataset), "--out", str(report_dir)])
     out["report"] = {"rc": res.returncode, "stderr_tail": res.stderr[-2000:],
                      "files": sorted(p.name for p in report_dir.iterdir()) if report_dir.is_dir() else []}
+    # the exports: every file's sha256, for the test to hold against the main environment's
+    out["exports"] = {}
+    for fmt in ("gsdf", "webdataset"):
+        dst = work / f"export_{fmt}"
+        res = run_cli(["export", str(dataset), "--format", fmt, "--out", str(dst), *EXPORT_ARGS[fmt]])
+        out["exports"][fmt] = {"rc": res.returncode, "stderr_tail": res.stderr[-2000:], "sha256": file_hashes(dst)}
     print(json.dumps(out))
     return 0
+
+
+#: The export options both environments use (tests/test_base_install.py).
+EXPORT_ARGS = {"gsdf": ["--points", "2000", "--meshes", "all"], "webdataset": ["--shard-size", "2"]}
+
+
+def file_hashes(root: Path) -> dict[str, str]:
+    """sha256 of every file under ``root`` but the export's own state folder, by relative path."""
+    import hashlib
+
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*"))
+            if p.is_file() and ".export" not in p.parts and not p.name.startswith(".")}
 
 
 if __name__ == "__main__":

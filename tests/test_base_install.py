@@ -3,8 +3,9 @@
 The slow test builds the checkout into a fresh venv per target (Python 3.10 with numpy 1.26, Python
 3.13 with the newest numpy 2), with no pip cache, and there reads every sample of a dataset the main
 environment rendered with the numpy reader (``obman_gen.data.read_sample``), comparing it to what the
-main environment's ``ObManDataset`` gives, and runs ``obman-gen verify`` and ``obman-gen report``
-(tests/base_install_check.py does the reading and comparing inside the venv). The fast test checks
+main environment's ``ObManDataset`` gives, runs ``obman-gen verify`` and ``obman-gen report``, and
+exports the dataset as gsdf (SDF samples included) and webdataset, byte for byte the main
+environment's exports (tests/base_install_check.py does the reading and comparing inside the venv). The fast test checks
 in this interpreter that the numpy reader, verify and the command line import without torch.
 
 Size: what ``pip install`` adds to the venv's site-packages (apparent bytes, 1 MB = 10**6 bytes),
@@ -122,7 +123,10 @@ def rendered(planned, tmp_path_factory) -> tuple[Path, dict[str, int]]:
     from tiny_pipeline import render_shard0, shard_cfg
 
     out = tmp_path_factory.mktemp("base_install") / "ds"
-    summary = render_shard0(shard_cfg(planned, out, n=3))
+    # ObMan's 256² camera, so that the SDF exports (which need it) run too
+    summary = render_shard0(shard_cfg(planned, out, n=3, extra=("render.width=256", "render.height=256",
+                                                                "render.min_hand_pixels=100",
+                                                                "render.min_obj_pixels=100")))
     assert summary.rendered == 3 and not summary.failed
     rep = verify_dataset(out)
     assert rep.ok, rep.problems
@@ -154,6 +158,18 @@ def reference(rendered, tmp_path_factory) -> tuple[Path, int]:
     path = tmp_path_factory.mktemp("base_install_ref") / "reference.npz"
     np.savez(path, **arrays)
     return path, len(cases)
+
+
+def main_exports(dataset: Path, out: Path) -> dict[str, dict[str, str]]:
+    """The gsdf and webdataset exports of ``dataset`` in this (the main) environment, as file hashes."""
+    from base_install_check import EXPORT_ARGS, file_hashes
+    from obman_gen.cli import main
+
+    hashes = {}
+    for fmt, args in EXPORT_ARGS.items():
+        assert main(["-q", "export", str(dataset), "--format", fmt, "--out", str(out / fmt), *args]) == 0
+        hashes[fmt] = file_hashes(out / fmt)
+    return hashes
 
 
 # ---------------------------------------------------------------------------- tests
@@ -200,6 +216,7 @@ def test_base_install_reads_and_verifies(version, numpy_spec, numpy_prefix, rend
                     f"~/.pyenv/versions/{version}.*, /usr/bin): `pyenv install {version}` or "
                     f"`apt-get install python{version} python{version}-venv`")
     dataset, samples_here = rendered
+    exports_here = main_exports(dataset, tmp_path / "here")
     ref_path, n_cases = reference
     env = _env()
     src = copy_checkout(tmp_path / "src")
@@ -250,6 +267,13 @@ def test_base_install_reads_and_verifies(version, numpy_spec, numpy_prefix, rend
         problems.append(f"verify: {json.dumps(v)[:4000]} (here: {samples_here})")
     if doc["report"]["rc"] != 0:
         problems.append(f"report: rc {doc['report']['rc']}: {doc['report']['stderr_tail']}")
+    for fmt, got in doc["exports"].items():  # byte for byte the main environment's export
+        if got["rc"] != 0:
+            problems.append(f"export {fmt}: rc {got['rc']}: {got['stderr_tail']}")
+        elif got["sha256"] != exports_here[fmt]:
+            differ = sorted(k for k in set(got["sha256"]) | set(exports_here[fmt])
+                            if got["sha256"].get(k) != exports_here[fmt].get(k))
+            problems.append(f"export {fmt}: {len(differ)} files differ from the main environment's: {differ[:5]}")
     if install_mb > MAX_INSTALL_MB:
         problems.append(f"the base install adds {install_mb:.1f} MB (> {MAX_INSTALL_MB:.0f})")
     assert not problems, f"Python {version}, {doc['versions']}:\n" + "\n".join(problems)
