@@ -441,7 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--split", action="append", choices=("train", "val", "test"),
                             help="only this split (repeatable; default: every split present)")
             sp.add_argument("--jobs", type=int, default=1, help="worker processes")
-            sp.add_argument("--points", type=int, default=20000, help="SDF samples per mesh (gsdf, alignsdf)")
+            sp.add_argument("--points", type=int, default=20000, help="SDF samples per mesh (gsdf, alignsdf) or per object model (ihoi)")
             sp.add_argument("--meshes", choices=("test", "all", "none"), default="test",
                             help="write mesh_hand/mesh_obj OBJs for the test split (default), every split, or none")
             sp.add_argument("--tag", default="all", help="gsdf: the split files' name, splits/<stage>_<tag>.json")

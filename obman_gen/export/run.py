@@ -10,6 +10,10 @@ other options is refused rather than mixing two exports in one folder.
 
 Samples a format cannot hold (a left hand for the right-hand-only SDF methods, another camera) are
 left out and counted by reason; a sample that fails (a damaged file) is reported and left out.
+
+``ihoi`` keeps its SDF samples per object model, not per sample: after the samples, a second pass
+writes each model the exported samples show once (``obmanboj/`` and ``mesh_sdf/``; a model whose
+SDF file exists is skipped), then the cache is written from the records (:mod:`obman_gen.export.ihoi`).
 """
 from __future__ import annotations
 
@@ -30,13 +34,14 @@ from PIL import Image
 from obman_gen import __version__
 from obman_gen.atomic import write_bytes, write_json, write_pickle
 from obman_gen.dataset.card import read_card
-from obman_gen.dataset.layout import SPLITS, sample_paths
+from obman_gen.dataset.layout import HAND_MODEL_DIR, SPLITS, hand_model_file, sample_paths
 from obman_gen.dataset.writer import read_meta
 from obman_gen.errors import UserError
 from obman_gen.executor import Event, Executor, Task
-from obman_gen.export import alignsdf, gsdf
+from obman_gen.export import alignsdf, gsdf, ihoi
 from obman_gen.export.posed import load_hand_meshes, pose_sample
 from obman_gen.export.sdf import DEFAULT_POINTS, points_of, read_sdf, sample_sdf
+from obman_gen.extras import require
 from obman_gen.geometry.obj_io import obj_text
 from obman_gen.loader.index import list_sample_ids
 from obman_gen.loader.objects import ObjectStore
@@ -44,7 +49,7 @@ from obman_gen.loader.objects import ObjectStore
 log = logging.getLogger(__name__)
 
 #: --format -> its module (IMAGE_HW, INTRINSICS, SIDES, sample_files, index files).
-SDF_FORMATS: dict[str, ModuleType] = {"gsdf": gsdf, "alignsdf": alignsdf}
+SDF_FORMATS: dict[str, ModuleType] = {"gsdf": gsdf, "alignsdf": alignsdf, "ihoi": ihoi}
 MESHES = ("test", "all", "none")
 STATE_DIR = ".export"
 
@@ -82,6 +87,8 @@ class ExportSummary:
     left_out: dict[str, int] = field(default_factory=dict)
     failed: list[str] = field(default_factory=list)
     sdf_reused: int = 0
+    objects_written: int = 0  # ihoi: object models written by this run (their OBJ and SDF samples)
+    objects_resumed: int = 0  # ihoi: object models an earlier run wrote
     seconds: float = 0.0
     per_split: dict[str, int] = field(default_factory=dict)
 
@@ -131,6 +138,7 @@ class ExportWorker:
         self.base_seed = int(base_seed)
         self.hands = load_hand_meshes(self.root)
         self.objects = ObjectStore(self.root / "objects")
+        self.right_hand = ihoi.load_right_hand(self.root) if self.module is ihoi else None
 
     def export_one(self, split: str, index: int) -> dict[str, Any]:
         """Write sample ``index`` of ``split``; returns its record ({'left_out': reason} when left out)."""
@@ -140,10 +148,17 @@ class ExportWorker:
         problem = camera_problem(self.module, meta, image_hw(src["rgb"]))
         if problem is None and str(meta["side"]) not in self.module.SIDES:
             problem = f"{meta['side']} hand (the reader models {', '.join(self.module.SIDES)} hands only)"
+        if problem is None and self.module is ihoi:
+            try:
+                ihoi.cad_index_of(meta)
+            except ValueError as exc:
+                problem = str(exc)
         if problem is not None:
             record["left_out"] = problem
             write_json(record_path(self.out, split, index), record)
             return record
+        if self.module is ihoi:
+            return self._export_ihoi(split, index, meta, src, record)
         posed = pose_sample(split, index, meta, self.hands, self.objects)
         sdf = read_sdf(self.root, split, index)
         record["sdf_reused"] = sdf is not None and points_of(sdf) == self.options.n_points
@@ -167,6 +182,31 @@ class ExportWorker:
             write_pickle(files["meta"], alignsdf.meta(posed))
         write_json(record_path(self.out, split, index), record)  # last: marks the sample done
         return record
+
+    def _export_ihoi(self, split: str, index: int, meta: dict[str, Any], src: dict[str, Path],
+                     record: dict[str, Any]) -> dict[str, Any]:
+        """ihoi: the image, the mask and the record the cache is built from (its object comes later)."""
+        record.update(ihoi.sample_record(self.right_hand, meta))
+        files = ihoi.sample_files(self.out, split, index)
+        _place(src["rgb"], files["rgb"])
+        if src["segm"].is_file():
+            write_bytes(files["segms_plus"], ihoi.mask_png(src["segm"]))
+        write_json(record_path(self.out, split, index), record)  # last: marks the sample done
+        return record
+
+    def export_object(self, cad_index: str, index: int) -> dict[str, Any]:
+        """ihoi: write one object model's OBJ and SDF samples (the SDF file last: it marks the model
+        done); ``{'cad_index', 'resumed'}``. ``index``: a sample that shows it (for messages)."""
+        files = ihoi.object_files(self.out, cad_index)
+        if ihoi.object_done(self.out, cad_index):
+            return {"cad_index": cad_index, "resumed": True}
+        class_id, sample_id = ihoi.split_cad_index(cad_index)
+        v, f = self.objects.mesh(class_id, sample_id, index)
+        write_bytes(files["obj"], obj_text(v, f).encode())
+        sdf = ihoi.object_sdf(v, f, ihoi.object_rng(self.base_seed, cad_index), self.options.n_points)
+        write_bytes(files["sdf"], ihoi.object_sdf_bytes(sdf))
+        log.debug(f"export ihoi: {cad_index}: {len(sdf['pos'])} pos / {len(sdf['neg'])} neg samples")
+        return {"cad_index": cad_index, "resumed": False}
 
 
 def _state(out: Path, options: ExportOptions, root: Path, card: dict[str, Any]) -> None:
@@ -198,13 +238,17 @@ def export_sdf_dataset(root: str | os.PathLike, out: str | os.PathLike, fmt: str
                        n_points: int = DEFAULT_POINTS, meshes: str = "test", tag: str = "all",
                        splits: tuple[str, ...] | None = None) -> ExportSummary:
     """Export every sample of ``splits`` (default: all present) of the dataset at ``root`` to ``out``
-    in format ``fmt`` ('gsdf' | 'alignsdf'); ``jobs`` worker processes (1: in this process)."""
+    in format ``fmt`` ('gsdf' | 'alignsdf' | 'ihoi'); ``jobs`` worker processes (1: in this process).
+    ``meshes`` and ``tag`` do not apply to ihoi (it always gets the object models, and its file names
+    are fixed)."""
     from tqdm import tqdm
 
     root, out = Path(root), Path(out)
     options = ExportOptions(fmt, int(n_points), meshes, tag)
     options.check()
     module = SDF_FORMATS[fmt]
+    if module is ihoi:
+        require("torch", "export --format ihoi")  # its cache holds torch tensors
     present = [s for s in SPLITS if (root / s / "meta").is_dir()]
     if not present:
         raise ExportError(f"{root}: no <split>/meta folder; not an ObMan-layout dataset")
@@ -216,6 +260,12 @@ def export_sdf_dataset(root: str | os.PathLike, out: str | os.PathLike, fmt: str
                           f"camera for {fmt})")
     if not (root / "objects").is_dir():
         raise ExportError(f"{root}: no objects/ folder (the posed object meshes come from it)")
+    if module is ihoi:
+        try:
+            hand_model_file(root / HAND_MODEL_DIR, "right")
+        except FileNotFoundError as exc:
+            raise ExportError(f"{root}: no right hand model in {HAND_MODEL_DIR}/ (ihoi's hand frame is its "
+                              f"canonical pose): {exc}") from exc
     _state(out, options, root, card)
 
     summary = ExportSummary(format=fmt, out=str(out))
@@ -231,13 +281,17 @@ def export_sdf_dataset(root: str | os.PathLike, out: str | os.PathLike, fmt: str
     log.info(f"export {fmt}: {sum(summary.per_split.values())} samples ({summary.resumed} already done), "
              f"{len(todo)} to write to {out} with {jobs} worker(s)")
     args = (str(root), str(out), asdict(options), int(card.get("base_seed", 0)))
-    if jobs <= 1:
-        worker = ExportWorker(*args)
-        ex = Executor(ExportWorker.export_one, setup=lambda: worker, in_process=True, retries=0,
-                      permanent=(Exception,))
-    else:
-        ex = Executor(ExportWorker.export_one, setup=ExportWorker, setup_args=args, jobs=jobs, retries=1,
-                      permanent=(UserError, ValueError, KeyError, FileNotFoundError))
+    worker: ExportWorker | None = None
+
+    def executor(fn: Any) -> Executor:
+        nonlocal worker
+        if jobs <= 1:
+            worker = worker or ExportWorker(*args)
+            return Executor(fn, setup=lambda: worker, in_process=True, retries=0, permanent=(Exception,))
+        return Executor(fn, setup=ExportWorker, setup_args=args, jobs=jobs, retries=1,
+                        permanent=(UserError, ValueError, KeyError, FileNotFoundError))
+
+    ex = executor(ExportWorker.export_one)
     bar = tqdm(total=len(todo), desc=f"export {fmt}", unit="sample", disable=None)
 
     def on_event(ev: Event) -> None:
@@ -247,7 +301,6 @@ def export_sdf_dataset(root: str | os.PathLike, out: str | os.PathLike, fmt: str
     t0 = time.perf_counter()
     results = ex.run([Task(f"{s}/{i:08d}", (s, i)) for s, i in todo], on_event)
     bar.close()
-    summary.seconds = time.perf_counter() - t0
     reasons: Counter = Counter()
     for key, res in results.items():
         if not res.ok:
@@ -257,24 +310,67 @@ def export_sdf_dataset(root: str | os.PathLike, out: str | os.PathLike, fmt: str
         else:
             summary.exported += 1
             summary.sdf_reused += bool(res.value.get("sdf_reused"))
+    if module is ihoi:
+        _export_objects(out, splits_, executor(ExportWorker.export_object), summary)
+    summary.seconds = time.perf_counter() - t0
     for f in summary.failed[:10]:
         log.warning(f"export: {f}")
     _write_indexes(out, module, options, splits_)
     summary.left_out = dict(reasons)
     rate = summary.seconds / summary.exported if summary.exported else 0.0
+    extra = (f"{summary.objects_written} object models sampled, {summary.objects_resumed} already done"
+             if module is ihoi else f"{summary.sdf_reused} with render-time SDF")
     log.info(f"export {fmt}: {summary.exported} written, {summary.resumed} already done, "
              f"{sum(reasons.values())} left out{' (' + '; '.join(f'{n}: {r}' for r, n in reasons.items()) + ')' if reasons else ''}, "
-             f"{len(summary.failed)} failed; {summary.sdf_reused} with render-time SDF; "
+             f"{len(summary.failed)} failed; {extra}; "
              f"{rate:.2f} s/sample ({summary.seconds:.1f} s wall)")
     return summary
+
+
+def _records(out: Path, split: str) -> list[dict[str, Any]]:
+    """A split's records of exported samples (this run's and earlier ones'), in index order."""
+    return [rec for p in sorted((out / STATE_DIR / "records" / split).glob("*.json"))
+            if "left_out" not in (rec := json.loads(p.read_text()))]
+
+
+def _export_objects(out: Path, splits: list[str], ex: Executor, summary: ExportSummary) -> None:
+    """ihoi: each object model the exported samples show, once (a model whose files exist is skipped)."""
+    from tqdm import tqdm
+
+    shown_by: dict[str, int] = {}  # model -> the first sample that shows it
+    for split in splits:
+        for rec in _records(out, split):
+            shown_by.setdefault(rec["cad_index"], int(rec["index"]))
+    cads = sorted(shown_by)
+    todo = [c for c in cads if not ihoi.object_done(out, c)]
+    summary.objects_resumed = len(cads) - len(todo)
+    log.info(f"export ihoi: {len(cads)} object models ({summary.objects_resumed} already done), "
+             f"{len(todo)} to sample")
+    bar = tqdm(total=len(todo), desc="export ihoi objects", unit="model", disable=None)
+    results = ex.run([Task(f"object/{c}", (c, shown_by[c])) for c in todo],
+                     lambda ev: bar.update(1) if ev.kind == "done" else None)
+    bar.close()
+    for key, res in results.items():
+        if not res.ok:
+            summary.failed.append(f"{key}: {res.error}")
+        elif res.value["resumed"]:
+            summary.objects_resumed += 1
+        else:
+            summary.objects_written += 1
 
 
 def _write_indexes(out: Path, module: ModuleType, options: ExportOptions, splits: list[str]) -> None:
     """The format's index files of every split, from all records (this run's and earlier ones')."""
     for split in splits:
-        records = [rec for p in sorted((out / STATE_DIR / "records" / split).glob("*.json"))
-                   if "left_out" not in (rec := json.loads(p.read_text()))]
-        if module is gsdf:
+        records = _records(out, split)
+        if module is ihoi:
+            # a sample whose model could not be sampled stays out (ihoi asserts its SDF file exists)
+            ok = [r for r in records if ihoi.object_files(out, r["cad_index"])["sdf"].is_file()]
+            if len(ok) < len(records):
+                log.warning(f"export ihoi: {split}: {len(records) - len(ok)} samples left out of the cache "
+                            "(their object model failed)")
+            ihoi.write_index(out, split, ok)
+        elif module is gsdf:
             doc, ids = gsdf.index_files([r["annotation"] for r in records])
             paths = gsdf.index_paths(out, split, options.tag)
             write_json(paths["coco"], doc, indent=None)
