@@ -20,3 +20,13 @@ def consumer_checkout(env: str, repo: str, marker: str, tested_at: str, purpose:
     if not (path / marker).is_file():
         pytest.fail(f"{env}={value}: no {marker} there; it must be a checkout of github.com/{repo}")
     return path
+
+
+def consumer_python(env: str, how: str) -> str:
+    """The interpreter with a consumer's dependencies that ``env`` names, or a skip saying ``how``."""
+    py = os.environ.get(env)
+    if not py:
+        pytest.skip(f"{env} is not set: {how}")
+    if not (Path(py).is_file() and os.access(py, os.X_OK)):
+        pytest.fail(f"{env}={py}: not an executable")
+    return py

@@ -20,8 +20,8 @@ The CWD must hold ``externals/mano/MANO_RIGHT.pkl`` (ihoi's ``ManopthWrapper`` o
 the CWD); the test puts the dataset's own right hand model file there. Two environment shims, not
 changes to ihoi: ``inspect.getargspec`` (chumpy 0.70, which manopth's loader imports, uses it; gone
 in Python 3.11) and a ``torch._six`` stand-in (ihoi's ``nnutils/mesh_utils.py`` imports
-``torch._six.string_classes``, removed in torch 2.0). Standalone on purpose: it imports nothing
-from obman_gen or tests/.
+``torch._six.string_classes``, removed in torch 2.0). It imports nothing from obman_gen, and of
+tests/ only consumer_dump.py (numpy alone).
 
 usage: python ihoi_check.py --ihoi CHECKOUT [--manopth CHECKOUT] --db EXPORT --split S
                             --meta META.npz --out OUT.npz [--num-points N] [--passes P]
@@ -38,6 +38,8 @@ import types
 
 import numpy as np
 
+from consumer_dump import Collector  # beside this script: sys.path[0]
+
 
 def _shims() -> list[str]:
     """The environment shims (see the module docstring); returns which were applied."""
@@ -51,41 +53,6 @@ def _shims() -> list[str]:
         sys.modules["torch._six"] = types.SimpleNamespace(string_classes=(str, bytes))
         applied.append("torch._six")
     return applied
-
-
-def _as_array(v):
-    if v is None:
-        return np.array(np.nan)
-    if hasattr(v, "detach"):
-        return v.detach().cpu().numpy()
-    if isinstance(v, str):
-        return np.array(v)
-    return np.asarray(v)
-
-
-class Collector:
-    """Values per name, stacked at the end; the types a name had."""
-
-    def __init__(self):
-        self.values: dict[str, list] = {}
-        self.types: dict[str, set] = {}
-
-    def add(self, prefix: str, d: dict) -> None:
-        for k, v in d.items():
-            name = f"{prefix}{k}"
-            a = _as_array(v)
-            self.values.setdefault(name, []).append(a)
-            self.types.setdefault(name, set()).add(type(v).__name__ + ":" + str(getattr(v, "dtype", a.dtype)))
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        out = {}
-        for name, vals in self.values.items():
-            shapes = {v.shape for v in vals}
-            if len(shapes) != 1:
-                raise ValueError(f"{name}: shapes differ between items: {sorted(shapes)}")
-            out[name] = np.stack(vals)
-            out[f"{name}.dtype"] = np.array(" | ".join(sorted(self.types[name])))
-        return out
 
 
 def main() -> int:

@@ -5,7 +5,7 @@ has placed an ``obman-gen export`` (docs/dataset_format.md, "Exports"), exactly 
 code does, iterates every sample in train and test mode, and writes everything the classes return
 to one .npz (no pickles): arrays stacked over samples (train values also over passes), strings as
 unicode arrays, each value's dtype as ``<name>.dtype``. The comparisons with our dataset happen back
-in the main environment. Standalone on purpose: it imports nothing from obman_gen or tests/.
+in the main environment. It imports nothing from obman_gen, and of tests/ only consumer_dump.py (numpy alone).
 
     gsdf:     zerchen/gSDF  ``datasets.sdf_dataset.SDFDataset(obman(<stage>_<tag>), cfg, mode)``,
               cfg as gSDF's config.py defaults with the shipped experiments' recon_scale 7.0, file
@@ -31,42 +31,7 @@ import types
 
 import numpy as np
 
-
-def _as_array(v):
-    """A returned value as a numpy array (tensors detached, str as unicode, None as NaN)."""
-    if v is None:
-        return np.array(np.nan)
-    if hasattr(v, "detach"):
-        return v.detach().cpu().numpy()
-    if isinstance(v, str):
-        return np.array(v)
-    return np.asarray(v)
-
-
-class Collector:
-    """Values per name, stacked at the end; the dtype a name had (the same for every item)."""
-
-    def __init__(self):
-        self.values: dict[str, list] = {}
-        self.types: dict[str, set] = {}
-
-    def add(self, prefix: str, d: dict) -> None:
-        for k, v in d.items():
-            name = f"{prefix}{k}"
-            a = _as_array(v)
-            kind = type(v).__name__ + ":" + str(getattr(v, "dtype", a.dtype))
-            self.values.setdefault(name, []).append(a)
-            self.types.setdefault(name, set()).add(kind)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        out = {}
-        for name, vals in self.values.items():
-            shapes = {v.shape for v in vals}
-            if len(shapes) != 1:
-                raise ValueError(f"{name}: shapes differ between items: {sorted(shapes)}")
-            out[name] = np.stack(vals)
-            out[f"{name}.dtype"] = np.array(" | ".join(sorted(self.types[name])))
-        return out
+from consumer_dump import Collector  # beside this script: sys.path[0]
 
 
 def _seed(seed: int) -> None:

@@ -335,17 +335,13 @@ def test_without_torch_the_export_says_so_in_one_line(rendered, tmp_path, capsys
 # ---------------------------------------------------------------------------------------- ihoi itself
 def _ihoi() -> tuple[Path, str, str]:
     """(ihoi checkout, its interpreter, a manopth checkout or ''), or a skip saying how to get them."""
-    from consumers import consumer_checkout
+    from consumers import consumer_checkout, consumer_python
 
     how_py = (f"{ENV_PY}: a Python with ihoi's data-path dependencies (torch, torchvision, pytorch3d, fvcore, "
               "iopath, chumpy with numpy<1.24, scipy, scikit-image, trimesh, opencv, matplotlib, imageio, IPython)")
     path = consumer_checkout(ENV_IHOI, "JudyYe/ihoi", "datasets/sdf_img.py", TESTED_AT["JudyYe/ihoi"],
                              f", and {how_py}, to run its dataset class on our export")
-    py = os.environ.get(ENV_PY)
-    if not py:
-        pytest.skip(f"{ENV_PY} is not set: {how_py}")
-    if not (Path(py).is_file() and os.access(py, os.X_OK)):
-        pytest.fail(f"{ENV_PY}={py}: not an executable")
+    py = consumer_python(ENV_PY, how_py)
     manopth = os.environ.get(ENV_MANOPTH, "")
     if manopth:
         if not (Path(manopth) / "manopth" / "manolayer.py").is_file():

@@ -85,7 +85,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from consumers import consumer_checkout
+from consumers import consumer_checkout, consumer_python
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECK = Path(__file__).with_name("sdf_consumer_check.py")
@@ -132,11 +132,7 @@ def _consumer(env: str, repo: str) -> tuple[Path, str]:
               "tqdm scikit-image scikit-learn plyfile)")
     path = consumer_checkout(env, repo, MARKERS[repo], TESTED_AT[repo],
                              f", and {how_py}, to run its dataset class on our export")
-    py = os.environ.get(ENV_PY)
-    if not py:
-        pytest.skip(f"{ENV_PY} is not set: {how_py}")
-    if not (Path(py).is_file() and os.access(py, os.X_OK)):
-        pytest.fail(f"{ENV_PY}={py}: not an executable")
+    py = consumer_python(ENV_PY, how_py)
     return path, py
 
 
