@@ -127,6 +127,21 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation("skin-tolerance-2x", "obman_gen/dataset/keypoint_visibility.py",
              "SKIN_TOLERANCE_M = 0.005", "SKIN_TOLERANCE_M = 0.01",
              ("tests/test_annotations.py",), "keypoint visibility's own-skin tolerance doubled"),
+    # ---- SDF samples and exports
+    Mutation("sdf-margin-dropped", "obman_gen/geometry/sdf_sampling.py",
+             "BUFFER = 1.03", "BUFFER = 1.0",
+             ("tests/test_sdf_sampling.py",), "the normalisation's 3% margin dropped"),
+    Mutation("sdf-ties-by-search", "obman_gen/geometry/sdf_sampling.py",
+             "    near = _labels_of(labels, canonical_faces(hand_near, hand_faces))",
+             "    near = _labels_of(labels, hand_near.face)",
+             ("tests/test_sdf_sampling.py",), "labels of whichever tied face the search met first"),
+    Mutation("sdf-tie-rule-vertex", "obman_gen/geometry/distance.py",
+             "        out[on] = lowest_at_vertex[corners[on, k]]", "        out[on] = closest.face[on]",
+             ("tests/test_sdf_sampling.py",), "the tie rule skipped at vertices"),
+    Mutation("verify-sdf-100x", "obman_gen/dataset/verify.py",
+             "SDF_TOL = 1e-5", "SDF_TOL = 1e-3",
+             ("tests/test_export_sdf.py::test_verify_checks_the_render_time_sdf_files",),
+             "verify's SDF distance tolerance loosened 100x"),
 )
 
 

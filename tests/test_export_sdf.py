@@ -183,8 +183,9 @@ def test_left_hands_are_left_out_and_counted(without_sdf, tmp_path):
 
 
 def test_verify_checks_the_render_time_sdf_files(rendered, tmp_path):
-    """verify accepts the SDF files as written and names a distance shifted by 1 mm, a file that is
-    missing beside the others, and pos rows that hold an inside point."""
+    """verify accepts the SDF files as written and one whose distances are 2 µm off (float32 storage moves
+    them by ~0.01 µm; its tolerance is 10 µm), and names distances 0.1 mm off, a file that is missing
+    beside the others, and pos rows that hold an inside point."""
     from obman_gen.atomic import write_bytes
     from obman_gen.dataset.npz import npz_bytes
     from obman_gen.dataset.verify import verify_dataset
@@ -195,7 +196,13 @@ def test_verify_checks_the_render_time_sdf_files(rendered, tmp_path):
     p = sdf_paths(bad, "train", 0)
     f = read_npz(p["sdf_obj"])
     scale = float(read_npz(p["sdf_norm"])["scale"][0])
-    f["neg"][:, 3] -= np.float32(1e-3 * scale)  # 1 mm deeper: still neg
+    near = tmp_path / "near"
+    shutil.copytree(rendered, near)
+    g = read_npz(sdf_paths(near, "train", 0)["sdf_obj"])
+    g["neg"][:, 3] -= np.float32(2e-6 * scale)  # 2 µm: within the tolerance
+    write_bytes(sdf_paths(near, "train", 0)["sdf_obj"], npz_bytes(g))
+    assert verify_dataset(near).ok
+    f["neg"][:, 3] -= np.float32(1e-4 * scale)  # 0.1 mm deeper: still neg
     write_bytes(p["sdf_obj"], npz_bytes(f))
     p1 = sdf_paths(bad, "train", 1)
     p1["sdf_hand"].unlink()
