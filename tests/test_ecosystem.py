@@ -95,7 +95,7 @@ def test_help_imports_nothing_heavy():
 import sys
 from obman_gen.cli import build_parser
 p = build_parser()
-for cmd in ("verify", "train", "eval", "experiment", "render", "grasps", "launch", "report", "view"):
+for cmd in ("verify", "train", "eval", "experiment", "render", "grasps", "launch", "report", "view", "export"):
     try:
         p.parse_args([cmd, "--help"])
     except SystemExit:
