@@ -253,9 +253,13 @@ def cmd_export(cfg: Config, args: argparse.Namespace) -> int:
     splits = tuple(args.split) if args.split else None
     if args.format == "webdataset":
         from obman_gen.export.webdataset import write_webdataset
+        from obman_gen.loader.errors import ObManSampleError
 
-        summary = write_webdataset(args.dataset, args.out, splits=splits, samples_per_shard=args.shard_size,
-                                   overwrite=args.overwrite)
+        try:
+            summary = write_webdataset(args.dataset, args.out, splits=splits, samples_per_shard=args.shard_size,
+                                       overwrite=args.overwrite)
+        except ObManSampleError as exc:  # one line: a shard holds whole samples, so a bad one stops its shard
+            raise UserError(f"{exc}; mend or remove that sample and rerun (the shards already written are kept)") from None
         failed = 0
     else:
         from obman_gen.export.run import export_sdf_dataset

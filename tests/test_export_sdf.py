@@ -214,3 +214,13 @@ def test_verify_checks_the_render_time_sdf_files(rendered, tmp_path):
     assert any("train/00000000" in x and "object mesh off by" in x for x in probs), probs
     assert any("train/00000001" in x and "without ['sdf_hand']" in x for x in probs), probs
     assert any("train/00000002" in x and "pos holds sdf <= 0" in x for x in probs), probs
+
+
+def test_a_damaged_meta_fails_its_sample_alone_naming_the_file(without_sdf, tmp_path):
+    bad = tmp_path / "bad"
+    shutil.copytree(without_sdf, bad)
+    (bad / "train" / "meta" / "00000001.pkl").write_bytes(b"garbage")
+    s = export_sdf_dataset(bad, tmp_path / "out", "gsdf", n_points=POINTS)
+    assert s.exported == 2 and len(s.failed) == 1
+    assert str(bad / "train" / "meta" / "00000001.pkl") in s.failed[0] and "meta unreadable" in s.failed[0]
+    assert json.loads((tmp_path / "out" / "splits" / "train_all.json").read_text()) == ["00000000", "00000002"]

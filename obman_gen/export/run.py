@@ -35,7 +35,6 @@ from obman_gen import __version__
 from obman_gen.atomic import write_bytes, write_json, write_pickle
 from obman_gen.dataset.card import read_card
 from obman_gen.dataset.layout import HAND_MODEL_DIR, SPLITS, hand_model_file, sample_paths
-from obman_gen.dataset.writer import read_meta
 from obman_gen.errors import UserError
 from obman_gen.executor import Event, Executor, Task
 from obman_gen.export import alignsdf, gsdf, ihoi
@@ -43,7 +42,7 @@ from obman_gen.export.posed import load_hand_meshes, pose_sample
 from obman_gen.export.sdf import DEFAULT_POINTS, points_of, read_sdf, sample_sdf
 from obman_gen.extras import require
 from obman_gen.geometry.obj_io import obj_text
-from obman_gen.loader.index import list_sample_ids
+from obman_gen.loader.index import list_sample_ids, read_meta_file
 from obman_gen.loader.objects import ObjectStore
 
 log = logging.getLogger(__name__)
@@ -143,7 +142,7 @@ class ExportWorker:
     def export_one(self, split: str, index: int) -> dict[str, Any]:
         """Write sample ``index`` of ``split``; returns its record ({'left_out': reason} when left out)."""
         src = sample_paths(self.root, split, index)
-        meta = read_meta(src["meta"])
+        meta = read_meta_file(src["meta"], index)  # a bad file names itself
         record: dict[str, Any] = {"split": split, "index": int(index)}
         problem = camera_problem(self.module, meta, image_hw(src["rgb"]))
         if problem is None and str(meta["side"]) not in self.module.SIDES:
@@ -228,7 +227,7 @@ def _first_problem(root: Path, module: ModuleType, splits: list[str]) -> str | N
         ids = list_sample_ids(root / split / "meta")
         if len(ids):
             p = sample_paths(root, split, int(ids[0]))
-            problem = camera_problem(module, read_meta(p["meta"]), image_hw(p["rgb"]))
+            problem = camera_problem(module, read_meta_file(p["meta"], int(ids[0])), image_hw(p["rgb"]))
             if problem:
                 return f"{p['meta']}: {problem}"
     return None
