@@ -81,7 +81,7 @@ def add_fields(root: Path, ids) -> None:
             "obj_box": np.full(4, np.nan, np.float32) if i % 2 else np.array([1, 2, 20, 21], np.float32),
             "obj_box_amodal": np.array([1, 2, 22, 25], np.float32),
             "scene_id": i // 2, "view_index": i % 2, "views_per_scene": 2,
-            "world_to_cam": rng.normal(size=(4, 4)),
+            "world_to_cam": np.vstack([rng.normal(size=(3, 4)), [0.0, 0.0, 0.0, 1.0]]),
         })
         write_pickle(path, meta)
 

@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("obman_gen", "obman_gen.errors", "obman_gen.seeding", "obman_gen.atomic", "obman_gen.locks",
               "obman_gen.config", "obman_gen.geometry", "obman_gen.safe_pickle", "obman_gen.spatial",
               "obman_gen.extras", "obman_gen.orphans", "obman_gen.executor", "obman_gen.checksums", "obman_gen.toml",
+              "obman_gen.confined",
               # configuration's own tables: the object categories and the schema of a mesh-folder source
               "obman_gen.objects.categories", "obman_gen.objects.sources",
               # the on-disk contract (paths, keypoint order, labels): every layer reads it

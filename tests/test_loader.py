@@ -356,8 +356,10 @@ def test_corrupt_meta_names_file(dataset_root, tmp_path):
     root = _copy(dataset_root[0], tmp_path)
     path = root / "train" / "meta" / "00000004.pkl"
     path.write_bytes(path.read_bytes()[:100])
+    ds = ObManDataset(root, "train")  # preloaded: the damaged meta fails its own sample only
+    ds[0]
     with pytest.raises(ObManSampleError, match=str(path)):
-        ObManDataset(root, "train")  # preloaded: at construction
+        ds[TRAIN_IDS.index(4)]
     lazy = ObManDataset(root, "train", preload_meta=False)
     lazy[0]
     with pytest.raises(ObManSampleError, match="00000004"):

@@ -127,8 +127,9 @@ def test_meta_payload_refused_by_dataset(ds_root, tmp_path):
     marker = tmp_path / "ran"
     meta = ds_root / "train" / "meta" / "00000000.pkl"
     meta.write_bytes(pickle.dumps({**safe_load(meta), "payload": _Runs(marker)}, protocol=2))
+    ds = ObManDataset(ds_root, "train")  # the crafted meta fails its own sample, nothing from it runs
     with pytest.raises(ObManSampleError) as e:
-        ObManDataset(ds_root, "train")
+        ds[0]
     _assert_refused(e.value, meta, SYSTEM, marker)
 
 

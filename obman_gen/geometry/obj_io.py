@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import os
+from typing import Iterable
 
 import numpy as np
 
@@ -74,8 +75,18 @@ def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarra
         ObjFileError: a malformed number or line, a non-finite vertex, or a face index outside
             the vertex (or UV) list, naming the file.
     """
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        return parse_obj(fh, str(path))
+
+
+def parse_obj(lines: Iterable[str] | str, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                                               np.ndarray | None]:
+    """:func:`read_obj` of an OBJ's text (a string or its lines); ``name`` names it in errors."""
+    if isinstance(lines, str):
+        lines = lines.splitlines()
+    path = name
     try:
-        vertices, faces, uv, ft = _parse(path)
+        vertices, faces, uv, ft = _parse(lines)
     except (ValueError, IndexError) as exc:
         raise ObjFileError(f"{path}: not a readable OBJ mesh ({exc})") from None
     bad = (not np.all(np.isfinite(vertices)) and "a vertex is not finite") \
@@ -92,24 +103,23 @@ def _index(i: int, n: int) -> int:
     return i - 1 if i > 0 else n + i if i < 0 else -1
 
 
-def _parse(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+def _parse(lines: Iterable[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     v, vt, f, ft = [], [], [], []
     all_uv = True
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if line.startswith("v "):
-                v.append(line.split()[1:4])
-            elif line.startswith("vt "):
-                vt.append((line.split()[1:3] + ["0"])[:2])  # OBJ's v is optional (default 0)
-            elif line.startswith("f "):
-                corners = [c.split("/") for c in line.split()[1:]]
-                pos = [_index(int(c[0]), len(v)) for c in corners]
-                uvs = [_index(int(c[1]), len(vt)) if len(c) > 1 and c[1] else None for c in corners]
-                has_uv = all(u is not None for u in uvs)
-                all_uv &= has_uv
-                for k in range(1, len(pos) - 1):  # fan triangulation
-                    f.append((pos[0], pos[k], pos[k + 1]))
-                    ft.append((uvs[0], uvs[k], uvs[k + 1]) if has_uv else (0, 0, 0))
+    for line in lines:
+        if line.startswith("v "):
+            v.append(line.split()[1:4])
+        elif line.startswith("vt "):
+            vt.append((line.split()[1:3] + ["0"])[:2])  # OBJ's v is optional (default 0)
+        elif line.startswith("f "):
+            corners = [c.split("/") for c in line.split()[1:]]
+            pos = [_index(int(c[0]), len(v)) for c in corners]
+            uvs = [_index(int(c[1]), len(vt)) if len(c) > 1 and c[1] else None for c in corners]
+            has_uv = all(u is not None for u in uvs)
+            all_uv &= has_uv
+            for k in range(1, len(pos) - 1):  # fan triangulation
+                f.append((pos[0], pos[k], pos[k + 1]))
+                ft.append((uvs[0], uvs[k], uvs[k + 1]) if has_uv else (0, 0, 0))
     vertices = np.asarray(v, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(f, dtype=np.int64).reshape(-1, 3)
     if not (all_uv and vt and len(faces)):

@@ -15,9 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from obman_gen.loader.errors import ObManSampleError
+from obman_gen.confined import Confined
+from obman_gen.dataset.decode import decode_pickle
 from obman_gen.dataset.layout import REQUIRED_META_KEYS
-from obman_gen.safe_pickle import safe_load
+from obman_gen.dataset.values import value_problems
+from obman_gen.loader.errors import ObManSampleError
+from obman_gen.loader.io import read_bytes
 
 _META_NAME = re.compile(r"^(\d+)\.pkl$")
 
@@ -56,14 +59,15 @@ def list_file_ids(folder: str | os.PathLike, ext: str) -> np.ndarray:
     return np.array(sorted(int(m.group(1)) for n in os.listdir(folder) if (m := pat.match(n))), dtype=np.int64)
 
 
-def read_meta_file(path: str | os.PathLike, index: int) -> dict[str, Any]:
-    """Unpickle one meta file (restricted: numpy and containers only; ``latin1`` reads Python 2 pickles)."""
+def read_meta_file(path: str | os.PathLike, index: int, files: Confined | None = None) -> dict[str, Any]:
+    """Unpickle one meta file (restricted: numpy and containers only; ``latin1`` reads Python 2 pickles),
+    read through ``files`` (the dataset's :class:`Confined`; default: confined to the file's folder)."""
+    path = Path(path)
+    data = read_bytes(path, index, "meta", files)
     try:
-        meta = safe_load(path)
-    except FileNotFoundError:
-        raise ObManSampleError.at(index, path, "meta file missing") from None
+        meta = decode_pickle(data, str(path))
     except Exception as exc:  # pickle raises many types on corrupt data
-        raise ObManSampleError.at(index, path, f"meta unreadable ({type(exc).__name__}: {exc})") from exc
+        raise ObManSampleError.at(index, path, f"meta unreadable ({type(exc).__name__}: {exc})") from None
     if not isinstance(meta, dict):
         raise ObManSampleError.at(index, path, f"meta is a {type(meta).__name__}, expected a dict")
     return meta
@@ -117,6 +121,9 @@ def parse_meta(meta: dict[str, Any], index: int, path: str | os.PathLike,
         raise ObManSampleError.at(index, path, f"bad meta value ({exc})") from exc
     if out["side"] not in ("right", "left"):
         raise ObManSampleError.at(index, path, f"meta['side'] is {out['side']!r}, expected 'right' or 'left'")
+    problems = value_problems(meta)
+    if problems:
+        raise ObManSampleError.at(index, path, problems[0])
     return out
 
 
@@ -126,26 +133,39 @@ class MetaTable:
     ``preload=True`` reads every meta once at construction and stacks each field
     (variable-size ``verts_3d`` falls back to an object array); ``preload=False``
     keeps only the paths and parses on access (instant start, no memory, one small
-    file read per sample).
+    file read per sample). A meta that cannot be read fails its own sample only: with
+    ``preload`` its row holds another sample's values and ``table[k]`` raises its error.
     """
 
-    def __init__(self, meta_dir: Path, ids: np.ndarray, preload: bool = True, extra_keys: tuple[str, ...] = ()):
+    def __init__(self, meta_dir: Path, ids: np.ndarray, preload: bool = True, extra_keys: tuple[str, ...] = (),
+                 files: Confined | None = None):
         self.meta_dir = Path(meta_dir)
         self.ids = ids
         self.preload = preload
         self.extra_keys = tuple(extra_keys)
+        self.files = files or Confined(self.meta_dir)
         self._cols: dict[str, np.ndarray] = {}
+        self.errors: dict[int, ObManSampleError] = {}  # row -> why its meta is unreadable (preloaded tables)
         if preload:
-            rows = [self._load(k) for k in range(len(ids))]
-            for name in (*ARRAY_FIELDS, *FLOAT_FIELDS, *STR_FIELDS, *self.extra_keys):
-                self._cols[name] = _stack([r[name] for r in rows])
+            rows: list[dict[str, Any] | None] = []
+            for k in range(len(ids)):
+                try:
+                    rows.append(self._load(k))
+                except ObManSampleError as exc:
+                    self.errors[k] = exc
+                    rows.append(None)
+            filler = next((r for r in rows if r is not None), None)
+            if filler is not None:
+                rows = [r if r is not None else filler for r in rows]
+                for name in (*ARRAY_FIELDS, *FLOAT_FIELDS, *STR_FIELDS, *self.extra_keys):
+                    self._cols[name] = _stack([r[name] for r in rows])
 
     def path(self, k: int) -> Path:
         return self.meta_dir / f"{int(self.ids[k]):08d}.pkl"
 
     def _load(self, k: int) -> dict[str, Any]:
         p = self.path(k)
-        return parse_meta(read_meta_file(p, int(self.ids[k])), int(self.ids[k]), p, self.extra_keys)
+        return parse_meta(read_meta_file(p, int(self.ids[k]), self.files), int(self.ids[k]), p, self.extra_keys)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -153,6 +173,8 @@ class MetaTable:
     def __getitem__(self, k: int) -> dict[str, Any]:
         if not self.preload:
             return self._load(k)
+        if k in self.errors:
+            raise self.errors[k]
         row = {}
         for name, col in self._cols.items():
             v = col[k]
@@ -164,7 +186,7 @@ class MetaTable:
         """One field for all samples (preloaded tables only)."""
         if not self.preload:
             return _stack([self[k][name] for k in range(len(self))])
-        return self._cols[name]
+        return self._cols.get(name, np.zeros(0))  # no column: no meta could be read
 
 
 def _stack(values: list[Any]) -> np.ndarray:

@@ -13,14 +13,18 @@ from pathlib import Path
 
 import numpy as np
 
+from obman_gen.confined import Confined, UnsafePathError
+from obman_gen.dataset.decode import DecodeError, decode_pickle
+from obman_gen.geometry.obj_io import parse_obj
 from obman_gen.loader.errors import ObManSampleError
-from obman_gen.geometry.obj_io import read_obj
+from obman_gen.loader.io import read_bytes
 from obman_gen.objects.surface import sample_surface
-from obman_gen.safe_pickle import safe_load
 
 
-def model_dir(objects_root: Path, class_id: str, sample_id: str) -> Path:
-    return Path(objects_root) / class_id / sample_id / "models"
+def model_dir(objects_root: Path, class_id: str, sample_id: str, files: Confined | None = None) -> Path:
+    """``<objects_root>/<class_id>/<sample_id>/models``; the ids come from a meta, so a name that
+    leaves the folder (absolute, ``..``) raises UnsafePathError."""
+    return (files or Confined(objects_root)).join(objects_root, class_id, sample_id, "models")
 
 
 def filter_outliers(points: np.ndarray) -> np.ndarray:
@@ -37,8 +41,10 @@ class ObjectStore:
     only numpy arrays, never open files.
     """
 
-    def __init__(self, objects_root: Path, capacity: int = 256, fallback_points: int = 3000):
+    def __init__(self, objects_root: Path, capacity: int = 256, fallback_points: int = 3000,
+                 files: Confined | None = None):
         self.root = Path(objects_root)
+        self.files = files or Confined(self.root)
         self.capacity = capacity
         self.fallback_points = fallback_points
         self._points: OrderedDict[tuple[str, str], np.ndarray] = OrderedDict()
@@ -59,24 +65,38 @@ class ObjectStore:
         if key in self._meshes:
             self._meshes.move_to_end(key)
             return self._meshes[key]
-        d = model_dir(self.root, class_id, sample_id)
+        d = self._dir(class_id, sample_id, index)
         pkl, obj = d / "model_normalized.pkl", d / "model_normalized.obj"
-        path = pkl if pkl.is_file() else obj
-        if not path.is_file():
+        path = pkl if self._exists(pkl, index) else obj
+        data = read_bytes(path, index, "object", self.files) if self._exists(path, index) else None
+        if data is None:
             raise ObManSampleError.at(index, pkl, f"object model missing (neither {pkl.name} nor {obj.name})")
         try:
             if path is pkl:
-                data = safe_load(pkl)
-                v = np.asarray(data["vertices"], dtype=np.float32).reshape(-1, 3)
-                f = np.asarray(data["faces"], dtype=np.int64).reshape(-1, 3)  # int64: upstream's int16 overflows
+                model = decode_pickle(data, str(pkl))
+                v = np.asarray(model["vertices"], dtype=np.float32).reshape(-1, 3)
+                f = np.asarray(model["faces"], dtype=np.int64).reshape(-1, 3)  # int64: upstream's int16 overflows
             else:
-                v, f, _, _ = read_obj(obj)
+                v, f, _, _ = parse_obj(data.decode("utf-8", "replace"), str(obj))
                 v = v.astype(np.float32)
         except Exception as exc:
-            raise ObManSampleError.at(index, path, f"unreadable object model ({type(exc).__name__}: {exc})") from exc
-        if len(v) == 0 or (len(f) and (f.min() < 0 or f.max() >= len(v))):
-            raise ObManSampleError.at(index, path, f"bad object model ({len(v)} vertices, face indices out of range)")
+            raise ObManSampleError.at(index, path, f"unreadable object model ({type(exc).__name__}: {exc})") from None
+        if len(v) == 0 or not np.isfinite(v).all() or (len(f) and (f.min() < 0 or f.max() >= len(v))):
+            raise ObManSampleError.at(index, path, f"bad object model ({len(v)} vertices, non-finite vertices or "
+                                                   f"face indices out of range)")
         return self._remember(self._meshes, key, (v, f))
+
+    def _dir(self, class_id: str, sample_id: str, index: int) -> Path:
+        try:
+            return model_dir(self.root, class_id, sample_id, self.files)
+        except UnsafePathError as exc:
+            raise ObManSampleError.at(index, exc.path, exc.problem) from None
+
+    def _exists(self, path: Path, index: int) -> bool:
+        try:
+            return self.files.is_file(path)
+        except UnsafePathError as exc:
+            raise ObManSampleError.at(index, path, exc.problem) from None
 
     def points(self, class_id: str, sample_id: str, index: int) -> np.ndarray:
         """(P,3) float32 surface points, outliers filtered. From surface_points.pkl, or (absent) sampled
@@ -85,14 +105,15 @@ class ObjectStore:
         if key in self._points:
             self._points.move_to_end(key)
             return self._points[key]
-        path = model_dir(self.root, class_id, sample_id) / "surface_points.pkl"
-        if path.is_file():
+        path = self._dir(class_id, sample_id, index) / "surface_points.pkl"
+        if self._exists(path, index):
+            data = read_bytes(path, index, "object", self.files)
             try:
-                pts = np.asarray(safe_load(path), dtype=np.float32).reshape(-1, 3)
-            except Exception as exc:
-                raise ObManSampleError.at(index, path, f"unreadable surface points ({type(exc).__name__}: {exc})") from exc
-            if len(pts) == 0:
-                raise ObManSampleError.at(index, path, "no surface points")
+                pts = np.asarray(decode_pickle(data, str(path)), dtype=np.float32).reshape(-1, 3)
+            except (DecodeError, Exception) as exc:
+                raise ObManSampleError.at(index, path, f"unreadable surface points ({type(exc).__name__}: {exc})") from None
+            if len(pts) == 0 or not np.isfinite(pts).all():
+                raise ObManSampleError.at(index, path, "no surface points, or non-finite ones")
         else:
             v, f = self.mesh(class_id, sample_id, index)
             seed = zlib.crc32(f"{class_id}/{sample_id}".encode())

@@ -29,6 +29,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from obman_gen.confined import Confined
 from obman_gen.loader import transforms as T
 from obman_gen.loader.errors import DatasetNotFoundError, ObManSampleError
 from obman_gen.loader.index import MetaTable, list_file_ids, list_sample_ids
@@ -106,6 +107,9 @@ class SampleReader:
         fields: obman-gen's added annotations to return, any of :data:`FIELDS`: 'contacts',
             'visibility', 'boxes', 'views' (see :meth:`__getitem__`); a dataset without them (older,
             or the original ObMan) raises ObManSampleError naming the missing key. Default: none.
+        follow_links: read through symbolic links inside the dataset (off: a link, like a path that
+            leaves the dataset root or ``shapenet_root`` and a file that is not a regular file, makes its
+            sample raise ObManSampleError naming it; see :mod:`obman_gen.confined`).
     """
 
     def __init__(self, root: str | os.PathLike, split: str = "train", mode: str = "all",
@@ -115,10 +119,11 @@ class SampleReader:
                  return_obj_mesh: bool = False, with_depth: bool = True, with_segm: bool = True,
                  segmented_depth: bool = False, preload_meta: bool = True,
                  center_jitter: float = 0.1, scale_jitter: float = 0.15,
-                 fields: tuple[str, ...] | list[str] = ()) -> None:
+                 fields: tuple[str, ...] | list[str] = (), follow_links: bool = False) -> None:
         check_options(mode, crop, fields)
         self.fields = tuple(fields)
         self.root, self.split, self.mode, self.crop = Path(root), split, mode, crop
+        self.files = Confined(self.root, follow_links, roots=(shapenet_root,))
         self.split_dir = self.root / split
         meta_dir = self.split_dir / "meta"
         if not meta_dir.is_dir():
@@ -133,7 +138,7 @@ class SampleReader:
 
         self.ids = list_sample_ids(meta_dir)
         self.table = MetaTable(meta_dir, self.ids, preload=preload_meta,
-                               extra_keys=tuple(k for f in self.fields for k in FIELDS[f]))
+                               extra_keys=tuple(k for f in self.fields for k in FIELDS[f]), files=self.files)
         # One listdir decides which samples have the EXR extra (original datasets have none).
         exr_ids = list_file_ids(self.split_dir / "depth_exr", "exr") if use_exr_depth else np.zeros(0, np.int64)
         self.has_exr = np.isin(self.ids, exr_ids)
@@ -144,7 +149,7 @@ class SampleReader:
         if objects_root is None and mode != "hand":
             raise FileNotFoundError(f"{self.root}: no objects/ folder; pass shapenet_root= (ShapeNetCore.v2 layout) "
                                     f"to read the objects, or use mode='hand'")
-        self.objects = ObjectStore(objects_root) if objects_root is not None else None
+        self.objects = ObjectStore(objects_root, files=self.files) if objects_root is not None else None
 
         self.hand_faces: dict[str, np.ndarray] = {}
         if hand_model_dir is not None and len(self.ids):
@@ -183,11 +188,11 @@ class SampleReader:
     def _read_depth(self, k: int, sid: int, paths: dict[str, Path], meta: dict[str, Any],
                     shape: tuple[int, int]) -> np.ndarray:
         if self.has_exr[k]:
-            depth = read_exr_channel(paths["depth_exr"], self.exr_channel, sid)
+            depth = read_exr_channel(paths["depth_exr"], self.exr_channel, sid, shape, self.files)
             where = paths["depth_exr"]
         else:
             p = self.depth_prefix
-            img = read_color(paths["depth"], sid)[..., self.channel]
+            img = read_color(paths["depth"], sid, self.files)[..., self.channel]
             # The consumers' formula (decode_depth8) tabulated over the 256 codes: same values, fewer passes.
             lut = decode_depth8(_CODES, meta[f"{p}depth_min"], meta[f"{p}depth_max"]).astype(np.float32)
             depth = lut[img]
@@ -242,7 +247,7 @@ class SampleReader:
         k = k % n
         sid = int(self.ids[k])
         paths = self.paths(sid)
-        return self.build_sample(sid, self.table[k], color=lambda name: read_color(paths[name], sid),
+        return self.build_sample(sid, self.table[k], color=lambda name: read_color(paths[name], sid, self.files),
                                  depth=lambda meta, hw: self._read_depth(k, sid, paths, meta, hw),
                                  where=paths.__getitem__)
 

@@ -59,22 +59,20 @@ This module imports neither torch nor webdataset at import time.
 """
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-import cv2
 import numpy as np
 
+from obman_gen.dataset import decode as dataset_decode
+from obman_gen.dataset.decode import DecodeError
 from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.npz import NpzError, read_npz
 from obman_gen.dataset.layout import REQUIRED_META_KEYS
 from obman_gen.loader.errors import ObManSampleError
-from obman_gen.loader.io import structure_problem
 from obman_gen.loader.index import ARRAY_FIELDS, FLOAT_FIELDS, STR_FIELDS, parse_meta
 from obman_gen.loader.read import FIELDS, MODES, SampleReader, check_options
 
@@ -112,41 +110,6 @@ class _Bad(Exception):
     """A member failed a check; turned into ObManSampleError with the sample and member."""
 
 
-def image_header_size(data: bytes, ext: str) -> tuple[int, int]:
-    """(width, height) a JPEG (SOF marker) or PNG (IHDR) declares, read from its header without
-    decoding. Raises ValueError when there is none."""
-    if ext == "png":
-        if len(data) < 24 or data[12:16] != b"IHDR":
-            raise ValueError("no PNG IHDR header")
-        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
-    if ext == "jpg":
-        if data[:2] != b"\xff\xd8":
-            raise ValueError("not a JPEG (no start-of-image marker)")
-        i, n = 2, len(data)
-        while i + 4 <= n:
-            if data[i] != 0xFF:
-                raise ValueError("bad JPEG marker structure")
-            marker = data[i + 1]
-            if marker == 0xFF:  # fill byte
-                i += 1
-                continue
-            if marker in (0x01, *range(0xD0, 0xD8)):  # standalone markers
-                i += 2
-                continue
-            length = int.from_bytes(data[i + 2:i + 4], "big")
-            if length < 2:
-                raise ValueError("bad JPEG segment length")
-            if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF):
-                if i + 9 > n:
-                    break
-                return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
-            if marker == 0xDA:  # start of scan before any frame header
-                break
-            i += 2 + length
-        raise ValueError("no JPEG frame header")
-    raise ValueError(f"not an image member ({ext})")
-
-
 def _check_bytes(raw: dict[str, Any], ext: str, limits: dict[str, int]) -> bytes:
     data = raw[ext]
     if not isinstance(data, (bytes, bytearray, memoryview)):
@@ -158,80 +121,20 @@ def _check_bytes(raw: dict[str, Any], ext: str, limits: dict[str, int]) -> bytes
 
 def decode_color(data: bytes, ext: str, limits: dict[str, int] = LIMITS) -> np.ndarray:
     """An 8-bit 3-channel image from its file bytes as ``cv2.imread(p, 1)`` (and so the reader)
-    returns it, after the reader's container checks and a check of its declared size."""
-    problem = structure_problem(Path(f"member.{ext}"), data)
-    if problem:
-        raise _Bad(problem)
+    returns it: the dataset decoder's container and declared-size checks, ``limits['image_side']``."""
     try:
-        w, h = image_header_size(data, ext)
-    except ValueError as exc:
+        return dataset_decode.decode_color(data, f".{ext}", limits["image_side"])
+    except DecodeError as exc:
         raise _Bad(str(exc)) from None
-    if not (0 < w <= limits["image_side"] and 0 < h <= limits["image_side"]):
-        raise _Bad(f"declares {w}×{h} pixels (limit {limits['image_side']} a side)")
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
-    if img is None:
-        raise _Bad("not a decodable image")
-    if img.shape[:2] != (h, w):
-        raise _Bad(f"decoded to {img.shape[:2]}, its header says {(h, w)}")
-    return img
 
 
 def decode_exr_channel(data: bytes, channel: str, hw: tuple[int, int]) -> np.ndarray:
     """One channel of an EXR's bytes as (H,W) float32, as the reader's ``read_exr_channel`` reads it
     from the file; its header's data window must be ``hw`` (checked before the pixels are read)."""
-    import OpenEXR
-
-    def check(head: dict) -> None:
-        dw = head["dataWindow"]
-        if hasattr(dw, "min"):  # the classic API's Box2i
-            lo, hi = (dw.min.x, dw.min.y), (dw.max.x, dw.max.y)
-        else:
-            lo, hi = (np.asarray(x, np.int64).tolist() for x in dw)
-        size = (int(hi[1]) - int(lo[1]) + 1, int(hi[0]) - int(lo[0]) + 1)
-        if size != tuple(hw):
-            raise _Bad(f"EXR data window is {size}, the image {tuple(hw)}")
-
     try:
-        stream = None
-        if hasattr(OpenEXR, "File"):
-            try:
-                head = OpenEXR.File(io.BytesIO(data), header_only=True).header()
-                stream = True
-            except TypeError:  # bindings older than 3.4 read only files
-                pass
-        if stream:
-            check(head)
-            names = [getattr(c, "name", c) for c in head["channels"]]
-            if channel not in names:
-                raise _Bad(f"EXR has no channel {channel!r} (has {sorted(names)})")
-            out = np.asarray(OpenEXR.File(io.BytesIO(data)).channels()[channel].pixels, dtype=np.float32)
-        else:  # a private temporary file (never a member's name), read as the reader reads files
-            from obman_gen.loader.io import read_exr_channel
-
-            fd, tmp = tempfile.mkstemp(suffix=".exr")
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(data)
-                if hasattr(OpenEXR, "InputFile"):
-                    f = OpenEXR.InputFile(tmp)
-                    try:
-                        check(f.header())
-                    finally:
-                        f.close()
-                else:
-                    check(OpenEXR.File(tmp, header_only=True).header())
-                out = read_exr_channel(Path(tmp), channel, 0)
-            finally:
-                os.unlink(tmp)
-    except _Bad:
-        raise
-    except ObManSampleError as exc:
-        raise _Bad(str(exc).split(": ", 2)[-1]) from None
-    except Exception as exc:  # OpenEXR raises OSError/RuntimeError/TypeError on damaged data
-        raise _Bad(f"unreadable EXR ({type(exc).__name__}: {exc})") from None
-    if out.shape != tuple(hw):
-        raise _Bad(f"EXR channel {channel!r} is {out.shape}, the image {tuple(hw)}")
-    return out
+        return dataset_decode.decode_exr(data, (channel,), hw)[channel]
+    except DecodeError as exc:
+        raise _Bad(str(exc)) from None
 
 
 def load_npz(data: bytes, limits: dict[str, int] = LIMITS, keys: frozenset[str] | None = None) -> dict[str, np.ndarray]:
