@@ -275,7 +275,8 @@ def cmd_render(cfg: Config, args: argparse.Namespace) -> int:
 def cmd_verify(cfg: Config, args: argparse.Namespace) -> int:
     from obman_gen.dataset.verify import verify_dataset
 
-    rep = verify_dataset(args.dataset or cfg.paths.out_dir, hand=_hand(cfg), check_every=args.every)
+    rep = verify_dataset(args.dataset or cfg.paths.out_dir, hand=_hand(cfg), check_every=args.every,
+                         follow_links=args.follow_links)
     total = sum(rep.samples.values())
     if args.json:
         _print_json({"ok": rep.ok and bool(total), "samples": rep.samples, "total": total,
@@ -509,6 +510,8 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "verify":
             sp.add_argument("dataset", nargs="?", help="dataset folder (default paths.out_dir)")
             sp.add_argument("--every", type=int, default=1, help="check every k-th sample in depth")
+            sp.add_argument("--follow-links", action="store_true",
+                            help="read through symbolic links inside the dataset (default: a link is a problem)")
         if name in ("train", "eval", "experiment"):
             from obman_gen.reference import cli_args
 

@@ -75,7 +75,7 @@ def test_undecodable_image_is_named(tmp_path):
     segm = sample_paths(out, "train", 0)["segm"]
     segm.write_bytes(b"\x89PNG not really")
     msgs = _problems(out)
-    assert f"{segm}" in msgs and "does not decode" in msgs
+    assert f"{segm}: not a PNG" in msgs
 
 
 def test_corrupt_exr_is_named_and_the_other_samples_checked(tmp_path):

@@ -345,8 +345,8 @@ def seq_dir(tmp_path, monkeypatch):
             j = index_of(c, k, t, w.T, w.K)
             write_pickle(root / "train" / "meta" / f"{j:08d}.pkl", meta | {"sequence_id": c}, fsync=False)
     seen: list[int] = []
-    monkeypatch.setattr(verify_mod, "verify_sample", lambda root, split, i, hand=None, expected=None, visibility=None: seen.append(i)
-                        or [])
+    monkeypatch.setattr(verify_mod, "verify_sample", lambda root, split, i, hand=None, expected=None, visibility=None,
+                        files=None: seen.append(i) or [])
     return root, w, seen
 
 
@@ -362,7 +362,7 @@ def test_verify_dataset_checks_clips_whole(seq_dir):
     # A frame missing from the last clip, a camera moved in clip 2 and a hand jump in clip 0.
     (root / "train" / "meta" / f"{index_of(2, 1, 7, 8, 2):08d}.pkl").unlink()
     p = root / "train" / "meta" / f"{index_of(2, 0, 3, 8, 2):08d}.pkl"
-    meta = verify_mod.read_meta(p)
+    meta = verify_mod.read_meta_checked(p)
     meta["world_to_cam"] = _moved(w.cams[0, 3], [0.001, 0, 0]).astype(np.float32)
     write_pickle(p, meta, fsync=False)
     probs = _problems(root)
@@ -390,7 +390,7 @@ def fabricated(tmp_path_factory):
 
 def _edit(root, i: int, change) -> None:
     p = root / "train" / "meta" / f"{i:08d}.pkl"
-    meta = verify_mod.read_meta(p)
+    meta = verify_mod.read_meta_checked(p)
     change(meta)
     write_pickle(p, meta, fsync=False)
 

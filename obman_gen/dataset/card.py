@@ -19,9 +19,11 @@ from typing import Any
 
 from obman_gen import __version__
 from obman_gen.atomic import write_bytes, write_json
-from obman_gen.checksums import sha256_file
+from obman_gen.checksums import sha256_bytes, sha256_file
+from obman_gen.confined import Confined, UnsafePathError
 from obman_gen.errors import UserError
 from obman_gen.hand.export import export_hand_files
+from obman_gen.dataset.decode import MAX_BYTES
 from obman_gen.dataset.layout import HAND_MODEL_DIR, SPLITS
 from obman_gen.dataset.plan import PlanError, plan_from_config, plan_hash
 from obman_gen.locks import file_lock
@@ -109,35 +111,40 @@ def has_samples(out: Path) -> bool:
     return any(next((out / s / "meta").glob("*.pkl"), None) is not None for s in SPLITS)
 
 
-def read_card(out: Path) -> dict[str, Any]:
-    """The card, or DatasetError naming it when it is missing or unreadable."""
-    path = out / CARD
+def read_card(out: Path, files: Confined | None = None) -> dict[str, Any]:
+    """The card, or DatasetError naming it when it is missing or unreadable; read through ``files``
+    (the dataset's :class:`Confined`; default: confined to ``out``)."""
+    path = Path(out) / CARD
     try:
-        card = json.loads(path.read_text())
+        card = json.loads((files or Confined(out)).read(path, MAX_BYTES["json"]))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (the dataset-level files were never completed)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path}: unreadable ({exc})") from None
+    except UnsafePathError as exc:
+        raise DatasetError(str(exc)) from None
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise DatasetError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
     if not isinstance(card, dict):
         raise DatasetError(f"{path}: not a dataset card (a JSON object)")
     return card
 
 
-def check_files(out: Path, card: dict[str, Any]) -> list[str]:
-    """A problem for every dataset-level file that is missing or differs from the card's checksum."""
+def check_files(out: Path, card: dict[str, Any], reader: Confined | None = None) -> list[str]:
+    """A problem for every dataset-level file that is missing or differs from the card's checksum
+    (the card's names and files read through ``reader``, default confined to ``out``)."""
     files = card.get("files")
     if not isinstance(files, dict) or not files:
         return [f"{out / CARD}: records no dataset-level files (written by an older obman-gen?)"]
+    reader = reader or Confined(out)
     probs = []
-    for rel, sha in sorted(files.items()):
-        p = out / rel
+    for rel, sha in sorted(files.items(), key=lambda kv: str(kv[0])):
         try:
-            got = sha256_file(p)
+            p = reader.join(out, str(rel), source=out / CARD)
+            got = sha256_bytes(reader.read(p))
         except FileNotFoundError:
-            probs.append(f"{p}: missing (recorded in {CARD})")
+            probs.append(f"{out / str(rel)}: missing (recorded in {CARD})")
             continue
         except OSError as exc:
-            probs.append(f"{p}: unreadable ({exc})")
+            probs.append(str(exc) if isinstance(exc, UnsafePathError) else f"{out / str(rel)}: unreadable ({exc})")
             continue
         if got != sha:
             probs.append(f"{p}: incomplete or changed (sha256 {got[:12]}…, {CARD} records {str(sha)[:12]}…)")

@@ -34,16 +34,18 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
-from obman_gen.checksums import sha256_file
+from obman_gen.checksums import sha256_bytes
+from obman_gen.confined import Confined, UnsafePathError
 from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences
+from obman_gen.dataset.decode import MAX_BYTES, DecodeError, check_pixels, declared_size, decode_color, decode_exr
+from obman_gen.dataset.decode import decode_pickle
 from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.layout import (ALLOWED_LABELS, BOX_KEYS, CONTACT_KEYS, HAND_LABELS, HAND_MODEL_DIR,
                                       KEYPOINT_ORDER, LABEL_OBJECT, REQUIRED_META_KEYS, SEQUENCE_KEYS, SPLITS,
                                       VISIBILITY_KEYS,
                                       hand_model_file, hand_model_source, sample_paths, sdf_paths)
 from obman_gen.dataset.sequence_index import clip_indices, clip_of, sequence_settings
-from obman_gen.dataset.writer import read_meta
-from obman_gen.safe_pickle import safe_load
+from obman_gen.dataset.values import value_problems
 
 SAMPLE_NAME = re.compile(r"^\d{8}\.pkl$")
 #: ObMan's resolution: the pixel tolerances below are stated at it and scale with coarser images.
@@ -139,24 +141,49 @@ def check_jpeg(data: bytes) -> str | None:
     return "truncated (no end-of-image marker)"
 
 
-def _read_image(path: Path) -> np.ndarray:
-    """The image as ``cv2.imread(path, 1)`` returns it, or FileProblem naming what is wrong."""
-    with _blame(path):
-        data = path.read_bytes()
+def _read(files: Confined, path: Path, kind: str) -> bytes:
+    """A dataset file's bytes through ``files`` (inside the root, a regular file, within the size of
+    its ``kind``), or FileProblem naming what is wrong."""
+    try:
+        return files.read(path, MAX_BYTES[kind])
+    except FileNotFoundError:
+        raise FileProblem(path, "missing") from None
+    except UnsafePathError as exc:
+        raise FileProblem(path, exc.problem) from None
+    except OSError as exc:
+        raise FileProblem(path, f"unreadable ({exc})") from None
+
+
+def _read_image(path: Path, files: Confined | None = None) -> np.ndarray:
+    """The image as ``cv2.imread(path, 1)`` returns it, or FileProblem naming what is wrong. The
+    declared size is checked before any decoder runs; JPEGs are decoded strictly first."""
+    data = _read(files or Confined(path.parent), path, "image")
+    try:
+        size = declared_size(data)
+        if size is not None:
+            check_pixels(*size)
+    except DecodeError as exc:
+        raise FileProblem(path, str(exc)) from None
     if path.suffix.lower() in (".jpg", ".jpeg"):
         why = check_jpeg(data)
         if why:
             raise FileProblem(path, why)
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if img is None:
-        raise FileProblem(path, "does not decode")
-    return img
+    try:
+        return decode_color(data, path.suffix)
+    except DecodeError as exc:
+        raise FileProblem(path, str(exc)) from None
 
 
-def _read_exr(path: Path) -> dict[str, np.ndarray]:
-    import OpenEXR
-
-    return {k: v.pixels for k, v in OpenEXR.File(str(path)).channels().items()}
+def read_meta_checked(path: Path, files: Confined | None = None) -> dict[str, Any]:
+    """A meta through ``files`` and the restricted unpickler (no object arrays), or FileProblem."""
+    data = _read(files or Confined(path.parent), path, "meta")
+    try:
+        meta = decode_pickle(data, str(path))
+    except Exception as exc:  # noqa: BLE001 - a crafted meta is refused; nothing from it runs
+        raise FileProblem(path, f"unreadable ({type(exc).__name__}: {exc})") from None
+    if not isinstance(meta, dict):
+        raise FileProblem(path, f"holds a {type(meta).__name__}, not a dict")
+    return meta
 
 
 def object_tolerance_px(width: int) -> int:
@@ -317,9 +344,11 @@ def check_depth_geometry(where: str, exr: dict[str, np.ndarray], segm: np.ndarra
 
 
 def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np.ndarray, o: np.ndarray,
-                            depth_ho: np.ndarray | None, obj_v: np.ndarray, obj_f: np.ndarray, hand=None) -> list[str]:
+                            depth_ho: np.ndarray | None, obj_v: np.ndarray, obj_f: np.ndarray, hand=None,
+                            files: Confined | None = None, obj_dir: Path | None = None) -> list[str]:
     """obman-gen's added keys (docs/dataset_format.md, "Added annotations") against the files they
-    derive from; keys a sample lacks (an older or original ObMan dataset) are not checked."""
+    derive from; keys a sample lacks (an older or original ObMan dataset) are not checked.
+    ``obj_dir``: the sample's object folder (default: :func:`object_model_dir`)."""
     from obman_gen.dataset.annotations import image_annotations, posed
     from obman_gen.dataset.contacts import CONTACT_THRESHOLD_M
     from obman_gen.geometry.distance import signed_distance
@@ -328,9 +357,11 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
     if all(k in meta for k in CONTACT_KEYS):
         hd = np.asarray(meta["hand_obj_dist"], np.float64)
         od = np.asarray(meta["obj_points_hand_dist"], np.float64)
-        pts_path = root / Path(meta["obj_path"]).parent / "surface_points.pkl"
+        files = files or Confined(root)
+        pts_path = (obj_dir or object_model_dir(root, meta, files)) / "surface_points.pkl"
+        data = _read(files, pts_path, "object")
         with _blame(pts_path):
-            pts = np.asarray(safe_load(pts_path), np.float64)
+            pts = np.asarray(decode_pickle(data, str(pts_path)), np.float64).reshape(-1, 3)
         verts = np.asarray(meta["verts_3d"], np.float64)
         if hd.shape != (len(verts),) or od.shape != (len(pts),):
             return [f"{where}: contact maps of shapes {hd.shape}, {od.shape} for {len(verts)} hand vertices and "
@@ -370,7 +401,7 @@ def check_added_annotations(root: Path, where: str, meta: dict[str, Any], ho: np
 
 
 def check_sdf_samples(root: Path, split: str, index: int, where: str, meta: dict[str, Any], model_hand,
-                      obj_v: np.ndarray, obj_f: np.ndarray) -> list[str]:
+                      obj_v: np.ndarray, obj_f: np.ndarray, files: Confined | None = None) -> list[str]:
     """A sample's render-time SDF files (docs/dataset_format.md, "SDF samples"), when it has them:
     the arrays and their dtypes, pos > 0 ≥ neg, the normalisation of its own meshes, and a spot check
     of the stored distances (to both meshes) against the exact signed distance."""
@@ -379,16 +410,24 @@ def check_sdf_samples(root: Path, split: str, index: int, where: str, meta: dict
     from obman_gen.geometry.distance import signed_distance
     from obman_gen.geometry.sdf_sampling import SDF_KEYS, normalise, sdf_normalisation
 
+    reader = files or Confined(root)
     paths = sdf_paths(root, split, index)
-    have = [k for k, v in paths.items() if v.is_file()]
+    try:
+        have = [k for k, v in paths.items() if reader.is_file(v)]
+    except UnsafePathError as exc:
+        return [f"{where}: {exc}"]
     if not have:
         return []
     if len(have) < 3:
         return [f"{where}: SDF files {sorted(have)} without {sorted(set(paths) - set(have))}"]
-    try:
-        files = {k: read_npz(v) for k, v in paths.items()}
-    except NpzError as exc:
-        return [f"{where}: {exc}"]
+    files = {}
+    for k, v in paths.items():
+        try:
+            files[k] = read_npz(_read(reader, v, "object"))
+        except FileProblem as exc:
+            return [f"{where}: {exc}"]
+        except NpzError as exc:
+            return [f"{where}: {v}: {exc}"]
     probs = []
     hand_v = np.asarray(meta["verts_3d"], np.float64) @ E
     obj_cv = (obj_v @ np.asarray(meta["affine_transform"], np.float64)[:3, :3].T
@@ -474,14 +513,14 @@ def check_visibility(where: str, segm: np.ndarray, expected: Expected) -> list[s
     return probs
 
 
-def read_depth_exr(path: Path, shape: tuple[int, int]) -> dict[str, np.ndarray]:
-    """The EXR's planar depth per view ('HO', 'H', 'O'), each of ``shape``; FileProblem otherwise."""
-    with _blame(path):
-        exr = _read_exr(path)
-        exr = {view: np.asarray(exr[view]) for view in ("HO", "H", "O")}
-        if any(v.shape != shape for v in exr.values()):
-            raise ValueError(f"channels of {next(iter(exr.values())).shape}, the images are {shape}")
-    return exr
+def read_depth_exr(path: Path, shape: tuple[int, int], files: Confined | None = None) -> dict[str, np.ndarray]:
+    """The EXR's planar depth per view ('HO', 'H', 'O'), each of ``shape`` (its header's data window is
+    checked before the pixels are read); FileProblem otherwise."""
+    data = _read(files or Confined(path.parent), path, "exr")
+    try:
+        return decode_exr(data, ("HO", "H", "O"), shape)
+    except DecodeError as exc:
+        raise FileProblem(path, str(exc)) from None
 
 
 def check_depth_encoding(where: str, meta: dict[str, Any], depth: np.ndarray, segm: np.ndarray,
@@ -530,35 +569,60 @@ def check_object_projection(where: str, obj_cam: np.ndarray, labels_o: np.ndarra
     return []
 
 
+def _present(files: Confined, where: str, key: str, path: Path) -> str | None:
+    """Why a sample's file ``key`` cannot be read (None when it is a regular file inside the dataset)."""
+    try:
+        return None if files.is_file(path) else f"{where}: missing {key} ({path})"
+    except UnsafePathError as exc:
+        return f"{where}: {key} {exc}"
+
+
+def object_model_dir(root: Path, meta: Mapping[str, Any], files: Confined | None = None) -> Path:
+    """The sample's object folder, ``objects/<class_id>/<sample_id>/models`` as the loader finds it
+    (UnsafePathError when an id leaves the folder). A relative ``obj_path`` must name a file there."""
+    files = files or Confined(root)
+    d = files.join(root / "objects", str(meta["class_id"]), str(meta["sample_id"]), "models", source="meta")
+    obj_path = str(meta.get("obj_path", ""))
+    if obj_path and not obj_path.startswith("/"):  # the original generator's are absolute, of its machine
+        named = files.join(root, obj_path, source="meta['obj_path']")
+        if named.parent != d:
+            raise UnsafePathError(named, f"meta['obj_path'] names another folder than class_id/sample_id ({d})")
+    return d
+
+
 def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expected | None = None,
-                  visibility: list[str] | None = None) -> list[str]:
+                  visibility: list[str] | None = None, files: Confined | None = None) -> list[str]:
     """Every check of one sample (see the module docstring); the problems found, each naming the
     sample. Files that cannot be read stop the checks that need them, not the others.
     ``visibility``: a list that receives the visibility threshold failures instead (a clip's frame,
-    judged per camera by :func:`verify_dataset`)."""
+    judged per camera by :func:`verify_dataset`). ``files``: how the dataset is read (default:
+    confined to ``root``, links refused; see :mod:`obman_gen.confined`)."""
     expected = expected or Expected()
+    files = files or Confined(root)
     p = sample_paths(root, split, index)
     where = f"{split}/{index:08d}"
-    probs = [f"{where}: missing {k} ({v})" for k, v in p.items() if not v.is_file()]
+    probs = [why for k, v in p.items() for why in [_present(files, where, k, v)] if why]
     if probs:
         return probs
     try:
-        meta = read_meta(p["meta"])
-    except Exception as exc:  # a crafted meta is refused by the restricted unpickler: nothing from it runs
-        return [f"{where}: meta {p['meta']} unreadable ({type(exc).__name__}: {exc})"]
-    if not isinstance(meta, dict):
-        return [f"{where}: meta {p['meta']} holds a {type(meta).__name__}, not a dict"]
+        meta = read_meta_checked(p["meta"], files)
+    except FileProblem as exc:
+        return [f"{where}: meta {exc}"]
     missing = [k for k in REQUIRED_META_KEYS if k not in meta]
     if missing:
         return [f"{where}: meta lacks {missing}"]
+    values = [f"{where}: {p['meta']}: {why}" for why in value_problems(meta)]
     K = np.asarray(meta.get("cam_intr", [[480, 0, 128], [0, 480, 128], [0, 0, 1]]), dtype=np.float64)
-    probs += check_reprojection(where, meta, K)
+    if not values:
+        probs += check_reprojection(where, meta, K)
     imgs: dict[str, np.ndarray] = {}
     for key in ("segm", "depth", "rgb", "rgb_hand", "rgb_obj"):
         try:
-            imgs[key] = _read_image(p[key])
+            imgs[key] = _read_image(p[key], files)
         except FileProblem as exc:
             probs.append(f"{where}: {exc}")
+    if values:  # the geometric checks below need sane numbers
+        return probs + values
     if len(imgs) < 5:
         return probs
     sizes = {k: v.shape[:2] for k, v in imgs.items()}
@@ -573,7 +637,7 @@ def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expec
     probs += check_labels(where, segm)
     (probs if visibility is None else visibility).extend(check_visibility(where, segm, expected))
     try:
-        exr = read_depth_exr(p["depth_exr"], (hgt, wid))
+        exr = read_depth_exr(p["depth_exr"], (hgt, wid), files)
     except FileProblem as exc:
         probs.append(f"{where}: {exc}")
         exr = None
@@ -588,14 +652,21 @@ def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expec
                      f"against; point paths.mano_dir at the MANO release (or pass the hand to verify)")
     else:
         probs += check_hand_pose(where, meta, model_hand)
-    obj_pkl = root / Path(meta["obj_path"]).with_suffix(".pkl")
-    if not obj_pkl.is_file():
-        probs.append(f"{where}: object model {obj_pkl} missing")
-        return probs
+    try:
+        obj_dir = object_model_dir(root, meta, files)
+    except UnsafePathError as exc:
+        return probs + [f"{where}: {p['meta']}: {exc}"]
+    obj_pkl = obj_dir / "model_normalized.pkl"
+    why = _present(files, where, "object model", obj_pkl)
+    if why:
+        return probs + [f"{where}: object model {obj_pkl} missing" if "missing" in why else why]
+    data = _read(files, obj_pkl, "object")
     with _blame(obj_pkl):
-        model = safe_load(obj_pkl)
-        v = np.asarray(model["vertices"], dtype=np.float64)
-        obj_f = np.asarray(model["faces"], np.int64)
+        model = decode_pickle(data, str(obj_pkl))
+        v = np.asarray(model["vertices"], dtype=np.float64).reshape(-1, 3)
+        obj_f = np.asarray(model["faces"], np.int64).reshape(-1, 3)
+        if not np.isfinite(v).all() or (obj_f.size and (obj_f.min() < 0 or obj_f.max() >= len(v))):
+            raise ValueError(f"{len(v)} vertices, non-finite ones or face indices out of range")
     A = np.asarray(meta["affine_transform"], np.float64)
     obj_cam = v @ A[:3, :3].T + A[:3, 3]
     probs += check_object_projection(where, obj_cam, segm[..., 2], K)
@@ -606,8 +677,8 @@ def verify_sample(root: Path, split: str, index: int, hand=None, expected: Expec
                                       obj_f)
     if model_hand is not None:  # the added annotations are checked against the hand's mesh
         probs += check_added_annotations(root, where, meta, segm[..., 0], segm[..., 2],
-                                         None if exr is None else exr["HO"], v, obj_f, model_hand)
-        probs += check_sdf_samples(root, split, index, where, meta, model_hand, v, obj_f)
+                                         None if exr is None else exr["HO"], v, obj_f, model_hand, files, obj_dir)
+        probs += check_sdf_samples(root, split, index, where, meta, model_hand, v, obj_f, files)
     return probs
 
 
@@ -649,10 +720,11 @@ def _sample_indices(meta_dir: Path, split: str, problems: list[str]) -> list[int
     return idx
 
 
-def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None) -> list[str]:
+def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None, files: Confined | None = None) -> list[str]:
     name = rec_path.name
+    files = files or Confined(root)
     try:
-        rec = json.loads(rec_path.read_text())
+        rec = json.loads(_read(files, rec_path, "json"))
         split, n, sums = rec["split"], int(rec["n_samples"]), rec["meta_sha256"]
         if split not in SPLITS or not isinstance(sums, dict):
             raise ValueError(f"split {split!r}, meta_sha256 a {type(sums).__name__}")
@@ -672,8 +744,8 @@ def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None) -> li
         for key, want in wanted.items():
             fp = paths.get(key)
             try:
-                ok = fp is not None and sha256_file(fp) == want
-            except OSError:
+                ok = fp is not None and sha256_bytes(_read(files, fp, "object")) == want
+            except FileProblem:
                 ok = False
             if not ok:
                 rel = fp.relative_to(root) if fp is not None else key
@@ -684,13 +756,14 @@ def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None) -> li
     return probs
 
 
-def _check_hand_model_files(folder: Path) -> list[str]:
-    """Every hand model file a consumer would load (restricted unpickler, MANO schema)."""
+def _check_hand_model_files(folder: Path, files: Confined | None = None) -> list[str]:
+    """Every hand model file a consumer would load (inside the dataset, restricted unpickler, MANO schema)."""
     from obman_gen.hand.mano_pkl import read_mano_pkl
 
     probs = []
     for pkl in sorted(folder.glob("*.pkl")) if folder.is_dir() else []:
         try:
+            (files or Confined(folder)).check(pkl)
             read_mano_pkl(pkl)
         except Exception as exc:  # noqa: BLE001 - every failure is a problem that names the file
             probs.append(str(exc))
@@ -949,19 +1022,20 @@ def check_sequence(metas: Mapping[int, Mapping[str, Any] | None], clip: int, fra
     return probs
 
 
-def _sequence_meta(path: Path) -> dict[str, Any] | None:
+def _sequence_meta(path: Path, files: Confined | None = None) -> dict[str, Any] | None:
     """What check_sequence reads of one frame's meta; None when it cannot be read (verify_sample says why)."""
     try:
-        meta = read_meta(path)
+        meta = read_meta_checked(path, files)
     except Exception:  # noqa: BLE001 - named by verify_sample
         return None
-    return {k: meta[k] for k in SEQUENCE_META_KEYS if k in meta} if isinstance(meta, dict) else None
+    return {k: meta[k] for k in SEQUENCE_META_KEYS if k in meta}
 
 
-def _verify_one(root: Path, split: str, i: int, hand, exp: Expected, visibility: list[str] | None = None) -> list[str]:
+def _verify_one(root: Path, split: str, i: int, hand, exp: Expected, visibility: list[str] | None = None,
+                files: Confined | None = None) -> list[str]:
     """verify_sample, with any failure turned into a problem naming the sample."""
     try:
-        return verify_sample(root, split, i, hand, expected=exp, visibility=visibility)
+        return verify_sample(root, split, i, hand, expected=exp, visibility=visibility, files=files)
     except FileProblem as exc:
         return [f"{split}/{i:08d}: {exc}"]
     except Exception as exc:  # a damaged value in one sample must not hide the others
@@ -979,26 +1053,28 @@ def check_clip_visibility(failing: Mapping[int, list[str]], clip: int, frames: i
             for k, msgs in sorted(failing.items()) if len(msgs) > allowed]
 
 
-def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyReport:
+def verify_dataset(root: str | Path, hand=None, check_every: int = 1, follow_links: bool = False) -> VerifyReport:
     """Every check of every ``check_every``-th sample (see the module docstring), of the dataset-level
     files and of the shard records. A sequence dataset (its card's ``settings.sequence``, else its
     metas' ``num_frames``) is checked clip by clip: every ``check_every``-th clip, all its frames
-    (each frame's own checks and :func:`check_sequence`); the other clips are not read."""
+    (each frame's own checks and :func:`check_sequence`); the other clips are not read.
+    Every file is read inside ``root``; a symbolic link is a problem unless ``follow_links``."""
     root = Path(root)
+    files = Confined(root, follow_links)
     rep = VerifyReport()
     if not root.is_dir():
         rep.problems.append(f"{root}: not a dataset folder")
         return rep
     card = None
     try:
-        card = read_card(root)
-        rep.problems += check_files(root, card)
+        card = read_card(root, files)
+        rep.problems += check_files(root, card, files)
     except DatasetError as exc:
         rep.problems.append(str(exc))
     hand_dir = root / HAND_MODEL_DIR
     if not hand_dir.is_dir() or not any(p.is_file() for p in hand_dir.iterdir()):
         rep.problems.append(f"{hand_dir}: missing or empty")
-    rep.problems += _check_hand_model_files(hand_dir)
+    rep.problems += _check_hand_model_files(hand_dir, files)
     exp = _expected(root, card)
     for split in SPLITS:
         meta_dir = root / split / "meta"
@@ -1008,11 +1084,11 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
         rep.samples[split] = len(idx)
         if idx and idx != list(range(len(idx))):
             rep.problems.append(f"{split}: sample indices are not dense 0..{len(idx) - 1}")
-        seq = sequence_settings(card, _sequence_meta(meta_dir / f"{idx[0]:08d}.pkl") if idx else None)
+        seq = sequence_settings(card, _sequence_meta(meta_dir / f"{idx[0]:08d}.pkl", files) if idx else None)
         if seq is None:
             for k, i in enumerate(idx):
                 if k % check_every == 0:
-                    rep.problems += _verify_one(root, split, i, hand, exp)
+                    rep.problems += _verify_one(root, split, i, hand, exp, files=files)
             continue
         # A clip's T*K samples are contiguous: one clip's frames are held at a time (a slim copy of
         # each meta), so the run streams however large the split. Clips are checked whole or not at all.
@@ -1024,10 +1100,10 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
             failing: dict[int, list[str]] = {}  # camera -> its frames' visibility failures
             for i in group:
                 vis: list[str] = []
-                rep.problems += _verify_one(root, split, i, hand, exp, vis)
+                rep.problems += _verify_one(root, split, i, hand, exp, vis, files)
                 if vis:
                     failing.setdefault(clip_of(i, T, K)[1], []).append(vis[0])
-                metas[i] = _sequence_meta(meta_dir / f"{i:08d}.pkl")
+                metas[i] = _sequence_meta(meta_dir / f"{i:08d}.pkl", files)
             rep.problems += check_clip_visibility(failing, c, T, exp.max_bad_frames, split)
             try:
                 rep.problems += check_sequence(metas, c, T, K, fps, split)
@@ -1035,5 +1111,5 @@ def verify_dataset(root: str | Path, hand=None, check_every: int = 1) -> VerifyR
                 rep.problems.append(f"{split}: clip {c} could not be checked ({type(exc).__name__}: {exc})")
     shards = root / "shards"
     for rec_path in sorted(shards.glob("shard_*[0-9].json")) if shards.is_dir() else []:
-        rep.problems += _check_record(root, rec_path, card)
+        rep.problems += _check_record(root, rec_path, card, files)
     return rep
