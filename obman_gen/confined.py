@@ -95,8 +95,9 @@ class Confined:
                 cur = cur / part
                 st = os.lstat(cur)  # FileNotFoundError propagates: a missing file is not unsafe
                 if stat.S_ISLNK(st.st_mode):
-                    raise UnsafePathError(cur, "is a symbolic link; links are not followed in a dataset (pass "
-                                               "--follow-links, or follow_links=True, to read through links)")
+                    what = "is a symbolic link" if cur == path else f"passes through the symbolic link {cur}"
+                    raise UnsafePathError(path, f"{what}; links are not followed in a dataset (pass "
+                                                f"--follow-links, or follow_links=True, to read through links)")
         st = os.stat(path)
         if not stat.S_ISREG(st.st_mode):
             raise UnsafePathError(path, f"is {_kind(st.st_mode)}, not a regular file; remove it from the dataset")

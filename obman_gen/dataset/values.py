@@ -66,6 +66,21 @@ def value_problem(key: str, value: Any) -> str | None:
     return None
 
 
+#: Meta keys that name one folder of the object tree (``objects/<class_id>/<sample_id>/``).
+FOLDER_NAMES = ("class_id", "sample_id")
+
+
+def folder_name_problem(key: str, value: Any) -> str | None:
+    """Why ``meta[key]`` cannot name one folder: empty, ``.``/``..``, a separator or a NUL in it."""
+    text = value.decode("latin1") if isinstance(value, bytes) else str(value)
+    if text in ("", ".", "..") or any(c in text for c in "/\\\x00"):
+        return (f"meta[{key!r}] is {text!r}, not a folder name: it would lead the reader outside the object "
+                f"folder; the file was made elsewhere or crafted: get the dataset again")
+    return None
+
+
 def value_problems(meta: Mapping[str, Any]) -> list[str]:
-    """Every bounded key of ``meta`` out of its range (see :data:`BOUNDS`), the camera included."""
-    return [p for k in (*BOUNDS, "cam_intr") if k in meta for p in [value_problem(k, meta[k])] if p]
+    """Every bounded key of ``meta`` out of its range (see :data:`BOUNDS`), the camera included, and
+    object ids that are not folder names."""
+    out = [p for k in (*BOUNDS, "cam_intr") if k in meta for p in [value_problem(k, meta[k])] if p]
+    return out + [p for k in FOLDER_NAMES if k in meta for p in [folder_name_problem(k, meta[k])] if p]
