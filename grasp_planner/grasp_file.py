@@ -17,6 +17,8 @@ import numpy as np
 
 from grasp_planner.grasp_type import THUMB_POSITIONS, UNKNOWN
 from obman_gen.atomic import write_json
+from obman_gen.checksums import seal, seal_problem
+from obman_gen.confined import Confined, UnsafePathError
 from obman_gen.config import GRASP_TYPES
 from obman_gen.errors import UserError
 from obman_gen.hand.model import HandModel
@@ -41,6 +43,14 @@ def grasp_path(grasps_dir: str | os.PathLike, object_id: str) -> Path:
 
 #: the largest |beta| a grasp file may carry (hand.shape_std <= 3 draws stay far inside; NaN fails too)
 MAX_ABS_BETA = 20.0
+#: the largest |angle| (rad) of a grasp's MANO pose and |translation| (m) of its hand
+MAX_ABS_POSE, MAX_ABS_TRANS_M = 4 * np.pi, 10.0
+#: a grasp file's size budget (bytes), checked before it is read
+MAX_GRASP_FILE_BYTES = 64 << 20
+
+
+def _number(x: Any, bound: float) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) <= bound  # NaN fails too
 
 
 def side_grasps_dir(manifests_dir: str | os.PathLike, side: str, sides: tuple[str, ...]) -> Path:
@@ -91,8 +101,8 @@ def same_hand(record: dict[str, Any], model: HandModel) -> bool:
 
 
 def write_grasp_file(path: str | os.PathLike, doc: dict[str, Any]) -> None:
-    doc = {"format": FORMAT, **doc}
-    write_json(path, doc)
+    """Write a grasp file atomically, sealed with its own checksum (:func:`obman_gen.checksums.seal`)."""
+    write_json(path, seal({"format": FORMAT, **doc}))
 
 
 def _object_id_of(path: Path) -> str | None:
@@ -125,12 +135,12 @@ def _malformed(doc: Any) -> str | None:
     for k, g in enumerate(grasps):
         if not isinstance(g, dict):
             return f"grasp {k} is not an object"
-        for key, n in (("mano_pose", 48), ("mano_trans", 3)):
+        for key, n, bound in (("mano_pose", 48, MAX_ABS_POSE), ("mano_trans", 3, MAX_ABS_TRANS_M)):
             v = g.get(key)
-            if not (isinstance(v, list) and len(v) == n and all(isinstance(x, (int, float)) for x in v)):
-                return f"grasp {k}: {key!r} is not a list of {n} numbers"
-        if not isinstance(g.get("epsilon"), (int, float)):
-            return f"grasp {k}: 'epsilon' is not a number"
+            if not (isinstance(v, list) and len(v) == n and all(_number(x, bound) for x in v)):
+                return f"grasp {k}: {key!r} is not a list of {n} finite numbers within +-{bound:g}"
+        if not _number(g.get("epsilon"), 1e6):
+            return f"grasp {k}: 'epsilon' is not a finite number"
         b = g.get("betas")  # absent: the mean hand (a file from before hand shapes)
         if b is not None and not (isinstance(b, list) and len(b) == 10
                                   and all(isinstance(x, (int, float)) and abs(x) <= MAX_ABS_BETA for x in b)):
@@ -151,14 +161,23 @@ def read_grasp_file(path: str | os.PathLike, object_id: str | None = None) -> di
     """The parsed grasp file. :class:`GraspFileError` if missing; :class:`GraspFileDamaged`
     (naming the file and the command that re-plans ``object_id``) if truncated or malformed."""
     path = Path(path)
-    if not path.is_file():
-        raise GraspFileError(f"{path}: grasp file not found; run `obman-gen grasps` (or `make grasps`) first")
     try:
-        doc = json.loads(path.read_bytes())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GraspFileDamaged(f"{path}: damaged grasp file (truncated or not JSON: {exc}); "
+        data = Confined(path.parent).read(path, MAX_GRASP_FILE_BYTES)
+    except FileNotFoundError:
+        raise GraspFileError(f"{path}: grasp file not found; run `obman-gen grasps` (or `make grasps`) first") from None
+    except UnsafePathError as exc:
+        raise GraspFileDamaged(f"{exc}; {replan_hint(path, object_id)}") from None
+    except OSError as exc:
+        raise GraspFileDamaged(f"{path}: unreadable grasp file ({exc}); {replan_hint(path, object_id)}") from None
+    try:
+        doc = json.loads(data)
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise GraspFileDamaged(f"{path}: damaged grasp file (truncated or not JSON: {type(exc).__name__}: {exc}); "
                                f"{replan_hint(path, object_id)}") from None
-    problem = _malformed(doc)
+    problem = seal_problem(doc) or _malformed(doc)
+    named, held = object_id or _object_id_of(path), doc.get("object_id") if isinstance(doc, dict) else None
+    if not problem and named and held is not None and held != named:
+        problem = f"it holds the grasps of {held!r}, not of {named!r} (files moved or swapped)"
     if problem:
         raise GraspFileDamaged(f"{path}: not a valid {FORMAT!r} file ({problem}); {replan_hint(path, object_id)}")
     return doc

@@ -310,7 +310,7 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
                             settings: dict | None = None) -> Path:
     """Counts and checksums of every file of the shard's samples, and the settings they were
     rendered with (``verify`` checks both against the files and the dataset card)."""
-    from obman_gen.checksums import sha256_file
+    from obman_gen.checksums import seal, sha256_file
     from obman_gen.dataset.writer import read_meta
 
     checksums, file_sums, reasons, by = {}, {}, Counter(), Counter()
@@ -338,7 +338,7 @@ def write_completion_record(out: Path, shard: Shard, plan: dict, summary: ShardS
         "file_sha256": file_sums,
     }
     path = record_path(out, shard.shard)
-    write_json(path, rec)
+    write_json(path, seal(rec))
     return path
 
 

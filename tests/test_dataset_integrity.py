@@ -261,6 +261,7 @@ def test_a_dataset_from_before_the_render_cost_keys_resumes_with_their_old_value
     card = json.loads((out / "dataset_card.json").read_text())
     for k in ("crop_views", "sampling_pattern", "denoise_quality", "aux_samples"):
         card["settings"]["render"].pop(k, None)
+    card.pop("content_sha256")  # cards of then had no seal
     (out / "dataset_card.json").write_text(json.dumps(card))
     with pytest.raises(Exception, match=r"render\.crop_views: '<unset>' -> True; render\.sampling_pattern"):
         render_shard(cfg, 1, progress=False, in_process=True)

@@ -19,7 +19,7 @@ from typing import Any
 
 from obman_gen import __version__
 from obman_gen.atomic import write_bytes, write_json
-from obman_gen.checksums import sha256_bytes, sha256_file
+from obman_gen.checksums import seal, seal_problem, sha256_bytes, sha256_file
 from obman_gen.confined import Confined, UnsafePathError
 from obman_gen.errors import UserError
 from obman_gen.hand.export import export_hand_files
@@ -125,6 +125,9 @@ def read_card(out: Path, files: Confined | None = None) -> dict[str, Any]:
         raise DatasetError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from None
     if not isinstance(card, dict):
         raise DatasetError(f"{path}: not a dataset card (a JSON object)")
+    problem = seal_problem(card)
+    if problem:
+        raise DatasetError(f"{path}: {problem}; delete it and run `obman-gen render` again to rewrite it")
     return card
 
 
@@ -173,6 +176,7 @@ def _write_fresh(cfg, out: Path, plan: dict, hands: dict[str, Any], settings: di
         "embedded_assets": settings["embedded_assets"], "settings": settings, "files": files,
         "documentation": "docs/dataset_format.md in the obman-gen repository",
     }
+    card = seal(card)
     write_json(out / CARD, card)
     return card
 
@@ -238,7 +242,7 @@ def _repair(cfg, out: Path, card: dict[str, Any], hands: dict[str, Any]) -> None
     left = check_files(out, card)
     if left:
         raise DatasetError(f"{out}: dataset-level files cannot be restored: {'; '.join(left)}")
-    write_json(out / CARD, card)
+    write_json(out / CARD, seal(card))
     log.warning("%s: restored damaged dataset-level files", out)
 
 

@@ -34,7 +34,7 @@ from typing import Any, Iterator
 import cv2
 import numpy as np
 
-from obman_gen.checksums import sha256_bytes
+from obman_gen.checksums import seal_problem, sha256_bytes
 from obman_gen.confined import Confined, UnsafePathError
 from obman_gen.dataset.card import CARD, DatasetError, check_files, read_card, settings_differences
 from obman_gen.dataset.decode import MAX_BYTES, DecodeError, check_pixels, declared_size, decode_color, decode_exr
@@ -725,9 +725,14 @@ def _check_record(root: Path, rec_path: Path, card: dict[str, Any] | None, files
     files = files or Confined(root)
     try:
         rec = json.loads(_read(files, rec_path, "json"))
+        sealed = seal_problem(rec)
+        if sealed:
+            raise ValueError(sealed)
         split, n, sums = rec["split"], int(rec["n_samples"]), rec["meta_sha256"]
         if split not in SPLITS or not isinstance(sums, dict):
             raise ValueError(f"split {split!r}, meta_sha256 a {type(sums).__name__}")
+        if f"shard_{int(rec['shard']):04d}.json" != name:
+            raise ValueError(f"it is the record of shard {rec['shard']}")
         items = [(int(i), str(sha)) for i, sha in sums.items()]
     except Exception as exc:
         return [f"shards/{name}: unreadable completion record ({type(exc).__name__}: {exc}); "

@@ -24,8 +24,8 @@ def read_bytes(path: Path, index: int, kind: str, files: Confined | None = None)
         raise ObManSampleError.at(index, path, "file missing") from None
     except UnsafePathError as exc:
         raise ObManSampleError.at(index, path, exc.problem) from None
-    except OSError as exc:
-        raise ObManSampleError.at(index, path, f"unreadable ({exc})") from exc
+    except OSError as exc:  # a checksum mismatch (loader/records.py) carries its own problem
+        raise ObManSampleError.at(index, path, getattr(exc, "problem", None) or f"unreadable ({exc})") from None
 
 
 def read_color(path: Path, index: int, files: Confined | None = None) -> np.ndarray:

@@ -35,6 +35,7 @@ from obman_gen.loader.errors import DatasetNotFoundError, ObManSampleError
 from obman_gen.loader.index import MetaTable, list_file_ids, list_sample_ids
 from obman_gen.loader.io import read_color, read_exr_channel
 from obman_gen.loader.objects import ObjectStore
+from obman_gen.loader.records import RecordedFiles
 from obman_gen.dataset.depth8 import decode_depth8
 from obman_gen.dataset.layout import (BOX_KEYS, CONTACT_KEYS, LABEL_OBJECT, SEQUENCE_KEYS, SIDE_HAND_LABELS, VIEW_KEYS,
                                       VISIBILITY_KEYS, hand_model_file)
@@ -110,6 +111,8 @@ class SampleReader:
         follow_links: read through symbolic links inside the dataset (off: a link, like a path that
             leaves the dataset root or ``shapenet_root`` and a file that is not a regular file, makes its
             sample raise ObManSampleError naming it; see :mod:`obman_gen.confined`).
+        checksums: compare every sample file with the sha256 its shard record holds (a damaged
+            file raises ObManSampleError for its sample; see :mod:`obman_gen.loader.records`).
     """
 
     def __init__(self, root: str | os.PathLike, split: str = "train", mode: str = "all",
@@ -119,11 +122,13 @@ class SampleReader:
                  return_obj_mesh: bool = False, with_depth: bool = True, with_segm: bool = True,
                  segmented_depth: bool = False, preload_meta: bool = True,
                  center_jitter: float = 0.1, scale_jitter: float = 0.15,
-                 fields: tuple[str, ...] | list[str] = (), follow_links: bool = False) -> None:
+                 fields: tuple[str, ...] | list[str] = (), follow_links: bool = False,
+                 checksums: bool = False) -> None:
         check_options(mode, crop, fields)
         self.fields = tuple(fields)
         self.root, self.split, self.mode, self.crop = Path(root), split, mode, crop
-        self.files = Confined(self.root, follow_links, roots=(shapenet_root,))
+        self.files = (RecordedFiles(self.root, split, follow_links, roots=(shapenet_root,)) if checksums
+                      else Confined(self.root, follow_links, roots=(shapenet_root,)))
         self.split_dir = self.root / split
         meta_dir = self.split_dir / "meta"
         if not meta_dir.is_dir():
