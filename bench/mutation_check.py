@@ -39,6 +39,8 @@ class Mutation:
     why: str = ""
 
 
+UNTRUSTED, FUZZ = "tests/test_untrusted_datasets.py", "tests/test_fuzz_datasets.py"
+
 MUTATIONS: tuple[Mutation, ...] = (
     # ---- the six of issue 23
     Mutation("keypoints-ring-pinky-swapped", "obman_gen/hand/model.py",
@@ -284,6 +286,34 @@ MUTATIONS: tuple[Mutation, ...] = (
              '            self.scene.cycles.samples = self.samples if v == "HO" else self.aux_samples',
              "            self.scene.cycles.samples = self.samples",
              ("tests/test_render_engine.py",), "H and O rendered at HO's sample count"),
+    # ---- issue 30: untrusted datasets
+    Mutation("links-followed", "obman_gen/confined.py",
+             "        if not self.follow_links:\n            cur = base", "        if False:\n            cur = base",
+             (UNTRUSTED,), "symbolic links inside a dataset followed without the flag"),
+    Mutation("names-may-leave", "obman_gen/confined.py",
+             '                   or any(p in ("..", "") for p in parts))', "                   and False)",
+             (UNTRUSTED,), "a name with '..' or an absolute one joined as it is"),
+    Mutation("image-pixels-unchecked", "obman_gen/dataset/decode.py",
+             "    check_pixels(*size, max_side=max_side)", "    pass", (UNTRUSTED,),
+             "a JPEG or PNG decoded whatever size its header declares"),
+    Mutation("exr-window-unchecked", "obman_gen/dataset/decode.py",
+             '    check_pixels(shape[1], shape[0], "EXR data window", max_side)', "    pass", (UNTRUSTED,),
+             "an EXR decoded whatever data window its header declares"),
+    Mutation("object-arrays-allowed", "obman_gen/dataset/decode.py",
+             "        if obj.dtype.hasobject:", "        if False:", (UNTRUSTED,),
+             "a pickled array of Python objects accepted"),
+    Mutation("non-finite-values-accepted", "obman_gen/dataset/values.py",
+             "    if not np.isfinite(arr).all():", "    if False:", (UNTRUSTED,),
+             "NaN and infinite meta values handed on"),
+    Mutation("seals-unchecked", "obman_gen/checksums.py",
+             "    return None if ok else", "    return None if True else", (FUZZ,),
+             "a JSON file's own checksum never compared"),
+    Mutation("loader-checksums-ignored", "obman_gen/loader/records.py",
+             "            if want is not None and hashlib.sha256(data).hexdigest() != want:", "            if False:",
+             (FUZZ,), "checksums=True reads a damaged file without a word"),
+    Mutation("record-of-another-shard", "obman_gen/dataset/verify.py",
+             """        if f"shard_{int(rec['shard']):04d}.json" != name:""", "        if False:", (FUZZ,),
+             "a shard record swapped with another passes verify"),
 )
 
 

@@ -186,8 +186,8 @@ def test_loader_returns_the_added_fields_and_old_datasets_still_load(multiview, 
         write_pickle(p, {k: v for k, v in m.items() if k not in ADDED + ("view_attempt",)}, protocol=2)
     assert verify_dataset(old).ok
     assert len(ObManDataset(old)) == 4 and "hand_obj_dist" not in ObManDataset(old)[0]
-    with pytest.raises(ObManSampleError, match="hand_obj_dist"):
-        ObManDataset(old, fields=("contacts",))
+    with pytest.raises(ObManSampleError, match="hand_obj_dist"):  # each sample says so when read
+        ObManDataset(old, fields=("contacts",))[0]
 
 
 def test_verify_catches_tampered_annotations(multiview, tmp_path):

@@ -48,7 +48,9 @@ from obman_gen.dataset.layout import SPLITS, sample_name, sample_paths
 from obman_gen.dataset.npz import ARRAY_KINDS, npz_bytes
 from obman_gen.errors import UserError
 from obman_gen.loader.errors import DatasetNotFoundError, ObManSampleError
+from obman_gen.confined import Confined
 from obman_gen.loader.index import list_sample_ids, parse_meta, read_meta_file
+from obman_gen.loader.io import read_bytes
 from obman_gen.loader.objects import ObjectStore
 from obman_gen.loader.wds import (FORMAT_VERSION, IMAGE_MEMBERS, META_JSON, META_NPZ, OBJECT_NPZ,
                                   index_path)
@@ -173,17 +175,15 @@ def sample_members(root: Path, split: str, sid: int, objects: ObjectStore | None
                    include_exr: bool = True) -> list[tuple[str, bytes]]:
     """The (extension, bytes) members of sample ``sid`` in their tar order."""
     paths = sample_paths(root, split, sid)
-    meta = read_meta_file(paths["meta"], sid)
+    files = Confined(root)
+    meta = read_meta_file(paths["meta"], sid, files)
     parsed = parse_meta(meta, sid, paths["meta"])  # refuse what the reader would refuse, now, not at training time
     members: list[tuple[str, bytes]] = []
     for name, ext in IMAGE_MEMBERS.items():
         path = paths[name]
         if name == "depth_exr" and (not include_exr or not path.is_file()):
             continue
-        try:
-            members.append((ext, path.read_bytes()))
-        except FileNotFoundError:
-            raise ObManSampleError.at(sid, path, "file missing") from None
+        members.append((ext, read_bytes(path, sid, "exr" if name == "depth_exr" else "image", files)))
     try:
         members.extend(meta_members(meta).items())
     except ValueError as exc:
@@ -328,7 +328,7 @@ def write_split(root: str | os.PathLike, out_dir: str | os.PathLike, split: str 
     if objects_root is None:
         log.warning("%s has no objects/ (and no shapenet_root): the shards carry no objects and serve mode='hand' only",
                     root)
-    objects = ObjectStore(objects_root) if objects_root is not None else None
+    objects = ObjectStore(objects_root, files=Confined(root, roots=(objects_root,))) if objects_root is not None else None
 
     runs = plan_shards(ids, samples_per_shard)
     plan = {

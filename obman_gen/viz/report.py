@@ -26,11 +26,11 @@ import cv2
 import numpy as np
 
 from obman_gen.config import GRASP_TYPES
+from obman_gen.confined import Confined
 from obman_gen.dataset.layout import LABEL_OBJECT, SPLITS, sample_paths
 from obman_gen.dataset.sequence_index import clip_indices, index_of, sequence_settings
-from obman_gen.loader.index import list_sample_ids
+from obman_gen.loader.index import list_sample_ids, read_meta_file
 from obman_gen.loader.read import SampleReader
-from obman_gen.safe_pickle import safe_load
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +64,8 @@ _NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
 def _metas(split_dir: Path) -> tuple[list[dict[str, Any]], int]:
     ids = list_sample_ids(split_dir / "meta")
     pick = ids if len(ids) <= MAX_METAS else ids[np.linspace(0, len(ids) - 1, MAX_METAS).astype(int)]
-    return [safe_load(split_dir / "meta" / f"{int(i):08d}.pkl") for i in pick], len(ids)
+    files = Confined(split_dir.parent)
+    return [read_meta_file(split_dir / "meta" / f"{int(i):08d}.pkl", int(i), files) for i in pick], len(ids)
 
 
 def _values(metas: list[dict[str, Any]], key: str) -> np.ndarray:
@@ -386,7 +387,7 @@ def _frame_cell(root: Path, split: str, index: int, cell: int) -> tuple[np.ndarr
     p = sample_paths(root, split, index)
     img = cv2.imread(str(p["rgb"]), cv2.IMREAD_COLOR) if p["rgb"].is_file() else None
     try:
-        meta = safe_load(p["meta"])
+        meta = read_meta_file(p["meta"], index, Confined(root))
     except Exception:  # noqa: BLE001 - a damaged frame is shown as missing; verify names it
         meta = None
     if img is None:
@@ -469,7 +470,7 @@ def _clip_dicts(split_dir: Path, frames: int, cameras: int) -> tuple[dict[int, d
     for c in pick.tolist():
         first = next((i for i in clip_indices(c, frames, cameras) if i in have), None)
         try:
-            meta = safe_load(split_dir / "meta" / f"{first:08d}.pkl")
+            meta = read_meta_file(split_dir / "meta" / f"{first:08d}.pkl", first, Confined(split_dir.parent))
         except Exception:  # noqa: BLE001 - a damaged meta is verify's to name, the report skips it
             continue
         if isinstance(meta, dict) and isinstance(meta.get("clip"), dict):

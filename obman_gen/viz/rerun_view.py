@@ -17,11 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from obman_gen.confined import Confined
+from obman_gen.dataset.decode import MAX_BYTES, decode_pickle
 from obman_gen.dataset.layout import LABEL_OBJECT, SIDE_HAND_LABELS, sample_paths
 from obman_gen.dataset.sequence_index import clip_indices, clip_of, index_of, sequence_settings
 from obman_gen.loader.errors import DatasetNotFoundError
+from obman_gen.loader.index import read_meta_file
+from obman_gen.loader.objects import model_dir
 from obman_gen.loader.read import CV_FROM_BLENDER, SampleReader, default_intrinsics, load_hand_faces
-from obman_gen.safe_pickle import safe_load
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +113,7 @@ def _sequence(root: Path, split: str, index: int) -> tuple[int, int, float] | No
     except (OSError, ValueError):
         card = None
     try:
-        meta = safe_load(sample_paths(root, split, index)["meta"])
+        meta = read_meta_file(sample_paths(root, split, index)["meta"], int(index), Confined(root))
     except Exception:  # noqa: BLE001 - a missing sample is named by the still path's reader
         meta = None
     return sequence_settings(card, meta if isinstance(meta, dict) else None)
@@ -158,7 +161,7 @@ def write_clip_recording(root: str | os.PathLike, index: int, split: str = "trai
         p = sample_paths(root, split, i)["meta"]
         if p.is_file():
             _, k, t = clip_of(i, T, K)
-            metas[(k, t)] = safe_load(p)
+            metas[(k, t)] = read_meta_file(p, i, Confined(root))
     if not metas:
         span = clip_indices(c, T, K)
         raise DatasetNotFoundError(f"{root / split}: no sample {int(index)} (nor any frame of its clip {c}, samples "
@@ -173,9 +176,10 @@ def write_clip_recording(root: str | os.PathLike, index: int, split: str = "trai
     verts0 = np.asarray(first["verts_3d"], np.float32)
     faces = _hand_faces(root, side, len(verts0))
     # The object: its mesh once, in its own metric frame; its pose per frame.
-    obj_pkl = root / Path(str(first.get("obj_path", ""))).with_suffix(".pkl")
-    if obj_pkl.is_file():
-        model = safe_load(obj_pkl)
+    files = Confined(root)
+    obj_pkl = model_dir(root / "objects", str(first["class_id"]), str(first["sample_id"]), files) / "model_normalized.pkl"
+    if files.is_file(obj_pkl):
+        model = decode_pickle(files.read(obj_pkl, MAX_BYTES["object"]), str(obj_pkl))
         rec.log("world/object/mesh", rr.Mesh3D(
             vertex_positions=np.asarray(model["vertices"], np.float64) * float(first["obj_scale"]),
             triangle_indices=np.asarray(model["faces"], np.int64), albedo_factor=(40, 160, 240)), static=True)
