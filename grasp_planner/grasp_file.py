@@ -159,7 +159,8 @@ def grasp_labels(grasp: dict[str, Any]) -> tuple[str, str]:
 
 def read_grasp_file(path: str | os.PathLike, object_id: str | None = None) -> dict[str, Any]:
     """The parsed grasp file. :class:`GraspFileError` if missing; :class:`GraspFileDamaged`
-    (naming the file and the command that re-plans ``object_id``) if truncated or malformed."""
+    (naming the file and the command that re-plans ``object_id``) if truncated, malformed, not what
+    its own checksum says, or (``object_id`` given) another object's."""
     path = Path(path)
     try:
         data = Confined(path.parent).read(path, MAX_GRASP_FILE_BYTES)
@@ -175,9 +176,9 @@ def read_grasp_file(path: str | os.PathLike, object_id: str | None = None) -> di
         raise GraspFileDamaged(f"{path}: damaged grasp file (truncated or not JSON: {type(exc).__name__}: {exc}); "
                                f"{replan_hint(path, object_id)}") from None
     problem = seal_problem(doc) or _malformed(doc)
-    named, held = object_id or _object_id_of(path), doc.get("object_id") if isinstance(doc, dict) else None
-    if not problem and named and held is not None and held != named:
-        problem = f"it holds the grasps of {held!r}, not of {named!r} (files moved or swapped)"
+    held = doc.get("object_id") if isinstance(doc, dict) else None
+    if not problem and object_id is not None and held is not None and held != object_id:
+        problem = f"it holds the grasps of {held!r}, not of {object_id!r} (files moved or swapped)"
     if problem:
         raise GraspFileDamaged(f"{path}: not a valid {FORMAT!r} file ({problem}); {replan_hint(path, object_id)}")
     return doc

@@ -97,7 +97,7 @@ def run_case(case: int, spec: dict, work: Path, pristine: dict, grasp_files: lis
         if kind == "grasps":
             for p in changed:
                 try:
-                    read_grasp_file(p)
+                    read_grasp_file(p, str(p.relative_to(work.parent / "grasps" / "grasps").with_suffix("")))
                 except GraspFileError as exc:
                     res["named"] = res["named"] or str(p) in str(exc)
                     continue
@@ -167,7 +167,9 @@ def main() -> None:
         reader = SampleReader(ds, "train", mode=mode, use_exr_depth=exr, checksums=checksums)
         pristine.update({(mode, exr, int(reader.ids[k])): sample_digest(reader[k]) for k in range(len(reader))})
     for case in spec["cases"]:
-        print(json.dumps(run_case(case, spec, ds, pristine, grasp_files)), flush=True)
+        res = run_case(case, spec, ds, pristine, grasp_files)
+        res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(json.dumps(res), flush=True)
     print(json.dumps({"done": True, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}),
           flush=True)
 

@@ -111,6 +111,8 @@ def test_seeded_corruptions_are_named_and_contained(rendered, planned, tmp_path)
     assert not escaped, escaped[:5]
     assert not unnamed, unnamed[:5]
     assert not spoiled, spoiled[:5]
-    assert peak < MAX_RSS_MB
+    grew = [(r["case"], r["kind"], r["op"], round(r["peak_rss_mb"] - q["peak_rss_mb"]))
+            for q, r in zip(results, results[1:]) if r["peak_rss_mb"] - q["peak_rss_mb"] > 50]
+    assert peak < MAX_RSS_MB, f"the reader's peak RSS {peak:.0f} MB; cases that raised it by > 50 MB: {grew}"
     assert set(ops) == {"bitflip", "truncate", "zero", "swap"}
     assert {"rgb", "segm", "depth", "depth_exr", "meta", "record", "card", "grasps"} <= set(kinds)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from obman_gen.checksums import seal
 from obman_gen.dataset.layout import sample_paths
 from obman_gen.dataset.writer import read_meta
 from tiny_pipeline import render_cfg, render_shard0
@@ -29,7 +30,7 @@ def shaped_manifests(planned, tmp_path_factory):
         doc = json.loads(p.read_text())
         for g in doc.get("grasps", []):
             g["betas"] = BETAS.tolist()
-        p.write_text(json.dumps(doc))
+        p.write_text(json.dumps(seal(doc)))  # as a planner with shapes would have sealed it
     return root / "manifests"
 
 

@@ -167,7 +167,7 @@ def test_object_is_carried_by_the_procrustes_fit(rendered, planned, smplh_body, 
 
 def test_meta_hand_projects_onto_the_rendered_hand(rendered):
     """Each annotated MANO vertex lands on the rendered (SMPL+H) hand, or behind something nearer."""
-    from obman_gen.dataset.verify import _read_exr
+    from obman_gen.dataset.verify import read_depth_exr
 
     out, _ = rendered
     for i in range(N):
@@ -178,7 +178,7 @@ def test_meta_hand_projects_onto_the_rendered_hand(rendered):
         ok = (uv >= 0).all(1) & (uv < SIZE).all(1)
         assert ok.mean() > 0.9
         hand_px = cv2.dilate(np.isin(segm[..., 1], [22, 24]).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        depth_h = _read_exr(p["depth_exr"])["H"]  # planar depth (m) of the H view, 0 = background
+        depth_h = read_depth_exr(p["depth_exr"], segm.shape[:2])["H"]  # planar depth (m) of the H view, 0 = background
         on_hand = hand_px[uv[ok, 1], uv[ok, 0]]
         d = depth_h[uv[ok, 1], uv[ok, 0]]
         hidden = (d > 0) & (d < -v[ok, 2] - 0.004)  # the hand's own far side, or the body in front

@@ -19,7 +19,7 @@ pytest.importorskip("bpy")
 from tiny_pipeline import render_shard0 as _render  # noqa: E402
 from tiny_pipeline import shard_cfg as _cfg  # noqa: E402
 
-from obman_gen.checksums import sha256_file  # noqa: E402
+from obman_gen.checksums import seal, sha256_file  # noqa: E402
 from obman_gen.dataset.layout import sample_paths  # noqa: E402
 from obman_gen.dataset.verify import depth_segm_tolerance, verify_dataset  # noqa: E402
 from obman_gen.dataset.writer import read_meta  # noqa: E402
@@ -65,7 +65,7 @@ def _resign(root: Path, index: int) -> None:
     paths = sample_paths(root, "train", index)
     rec["meta_sha256"][str(index)] = sha256_file(paths["meta"])
     rec["file_sha256"][str(index)] = {k: sha256_file(v) for k, v in paths.items() if k != "meta" and v.is_file()}
-    p.write_text(json.dumps(rec))
+    p.write_text(json.dumps(seal(rec)))
 
 
 def _set_threshold(root: Path, key: str, value) -> None:
@@ -73,10 +73,10 @@ def _set_threshold(root: Path, key: str, value) -> None:
     card_p = root / "dataset_card.json"
     card = json.loads(card_p.read_text())
     card["settings"]["render"][key] = value
-    card_p.write_text(json.dumps(card))
+    card_p.write_text(json.dumps(seal(card)))
     p, rec = _record(root)
     rec["settings"]["render"][key] = value
-    p.write_text(json.dumps(rec))
+    p.write_text(json.dumps(seal(rec)))
 
 
 def _edit_meta(root: Path, index: int, fn) -> None:
@@ -384,7 +384,7 @@ def test_indices_not_dense(ds):
     p, rec = _record(ds)
     del rec["meta_sha256"]["1"], rec["file_sha256"]["1"]
     rec["n_samples"] = 2
-    p.write_text(json.dumps(rec))
+    p.write_text(json.dumps(seal(rec)))
     _only(ds, r"^train: sample indices are not dense 0\.\.1$")
 
 

@@ -17,8 +17,8 @@ import numpy as np
 from obman_gen.safe_pickle import safe_loads
 
 #: The widest side and the most pixels a dataset image may declare (ObMan's are 256²): a decoded
-#: image of the most pixels is 192 MiB.
-MAX_SIDE, MAX_PIXELS = 8192, 1 << 26
+#: image of the most pixels is 48 MiB, so a reader decoding a few damaged ones stays far under 1 GB.
+MAX_SIDE, MAX_PIXELS = 8192, 1 << 24
 #: The most channels and parts an EXR of a dataset may declare (ours: one part, HO, H and O).
 MAX_EXR_CHANNELS, MAX_EXR_PARTS = 16, 4
 #: Size budgets (bytes) of a dataset's files, by kind: checked before a file is read.
