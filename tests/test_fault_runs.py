@@ -81,6 +81,11 @@ def reference(planned, tmp_path_factory) -> Path:
     return out
 
 
+def _n_done(out: Path) -> int:
+    meta = out / "train" / "meta"
+    return len(list(meta.glob("*.pkl"))) if meta.is_dir() else 0
+
+
 def _writing(out: Path) -> bool:
     """A writer's temporary file is in a sample folder right now."""
     for d in ("meta", "rgb", "segm", "depth", "depth_exr"):
@@ -102,19 +107,24 @@ def test_killed_at_random_and_rerun_until_done_equals_the_uninterrupted_run(plan
     progress = []
     while kills < KILLS:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        on_write = kills % 2 == 1
-        deadline = time.monotonic() + float(rng.uniform(3.0, 12.0))
-        while time.monotonic() < deadline and proc.poll() is None:
-            if on_write and _writing(out):
-                break
-            time.sleep(0.001 if on_write else 0.05)
+        # Each run is killed while it renders: after its first new sample, at a seeded random moment
+        # (odd kills: the moment a writer's temporary file is seen, i.e. during a write).
+        on_write, n0 = kills % 2 == 1, _n_done(out)
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None and _n_done(out) == n0:
+            time.sleep(0.02)
+        if on_write:
+            while time.monotonic() < deadline and proc.poll() is None and not _writing(out):
+                time.sleep(0.0005)
+        else:
+            time.sleep(float(rng.uniform(0.0, 3.0)))
         if proc.poll() is not None:  # it finished before the kill: the remaining kills cannot happen
             break
         during_writes += _writing(out)
         os.killpg(proc.pid, signal.SIGKILL)  # the CLI and both workers
         proc.wait()
         kills += 1
-        progress.append(len(list((out / "train" / "meta").glob("*.pkl"))) if (out / "train" / "meta").is_dir() else 0)
+        progress.append(_n_done(out))
     runs = 0
     while True:
         runs += 1
@@ -133,13 +143,14 @@ def test_killed_at_random_and_rerun_until_done_equals_the_uninterrupted_run(plan
 
 
 def _busy_ray_workers() -> list[int]:
-    """Ray worker processes running a task (Ray titles them ``ray::<task>``, ``ray::IDLE`` when idle)."""
+    """Ray worker processes running a render task (Ray titles a worker ``ray::<function>`` while it
+    runs one, ``ray::IDLE`` otherwise; the progress queue is an actor of its own)."""
     import psutil
 
     pids = []
     for p in psutil.process_iter(["cmdline", "name"]):
         title = " ".join(p.info["cmdline"] or []) or (p.info["name"] or "")
-        if title.startswith("ray::") and not title.startswith("ray::IDLE"):
+        if title.startswith("ray::_ray_task"):
             pids.append(p.pid)
     return pids
 
@@ -175,7 +186,7 @@ def test_a_ray_worker_killed_mid_task_is_retried_and_the_bytes_are_the_same(plan
     assert "error" not in result, result.get("error")
     s = result["summary"]
     assert killed is not None, "no Ray worker was seen mid-task"
-    assert s.units_done == N and not s.failed_tasks, s
+    assert s.units_done + s.units_resumed == N and not s.failed_tasks and s.retries >= 1, s
     print(f"killed Ray worker {killed} mid-task; {s}")
     rep = verify_dataset(out)
     assert rep.ok, rep.problems[:5]

@@ -42,6 +42,7 @@ class LaunchSummary:
     tasks: int  # tasks submitted
     skipped: int  # objects / shards already finished before the launch
     units_done: int  # objects planned / samples rendered by this launch
+    units_resumed: int = 0  # found finished when a task (or its retry after a crash) started
     failed_tasks: list[str] = field(default_factory=list)
     failed_units: int = 0
     retries: int = 0
@@ -57,7 +58,8 @@ class LaunchSummary:
         what = "objects" if self.stage == "grasps" else "shards"
         rate = self.units_done / self.seconds if self.seconds else 0.0
         return (f"launch {self.stage} ({self.engine}): {self.tasks} tasks, {self.skipped} {what} already done; "
-                f"{self.units_done} {unit} done, {self.failed_units} {unit} failed, {len(self.failed_tasks)} tasks failed, "
+                f"{self.units_done} {unit} done ({self.units_resumed} more found done), {self.failed_units} {unit} "
+                f"failed, {len(self.failed_tasks)} tasks failed, "
                 f"{self.retries} retries; {rate:.3f} {unit}/s ({self.seconds:.0f} s wall)")
 
 
@@ -148,6 +150,7 @@ def launch(cfg: Config, stage: str, engine: str = "local", *, address: str | Non
             summary.failed_tasks.append(key)
         elif isinstance(res, TaskResult):
             summary.units_done += res.done
+            summary.units_resumed += res.resumed
             summary.failed_units += len(res.failures)
             unit_failures += [dict(f, task=key) for f in res.failures]
         else:

@@ -98,7 +98,12 @@ class RayEngine:
 
     @staticmethod
     def _drain(events, progress: Progress) -> None:
-        n = events.qsize()
+        import ray
+
+        try:
+            n = events.qsize()
+        except ray.exceptions.RayActorError:  # the progress queue's process died: the tasks go on unseen
+            return
         if not n:
             return
         for kind, key, val in events.get_nowait_batch(n):
