@@ -142,9 +142,19 @@ def run_case(case: int, spec: dict, work: Path, pristine: dict, grasp_files: lis
             p.write_bytes(b)
 
 
-def main() -> None:
+def peak_rss_mb() -> float:
+    """This process's peak resident memory since it started (VmHWM). Not ``ru_maxrss``: Linux carries
+    that over from the parent through fork and exec, so a child of a large pytest starts "large"."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
     import resource
 
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def main() -> None:
     from obman_gen.loader.read import SampleReader
 
     spec = json.loads(Path(sys.argv[1]).read_text())
@@ -168,10 +178,9 @@ def main() -> None:
         pristine.update({(mode, exr, int(reader.ids[k])): sample_digest(reader[k]) for k in range(len(reader))})
     for case in spec["cases"]:
         res = run_case(case, spec, ds, pristine, grasp_files)
-        res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        res["peak_rss_mb"] = peak_rss_mb()
         print(json.dumps(res), flush=True)
-    print(json.dumps({"done": True, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}),
-          flush=True)
+    print(json.dumps({"done": True, "peak_rss_mb": peak_rss_mb()}), flush=True)
 
 
 if __name__ == "__main__":

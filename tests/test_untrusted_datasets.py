@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import resource
 import shutil
 import struct
 import subprocess
@@ -186,12 +185,18 @@ def _jpeg_claiming(real: bytes, w: int, h: int) -> bytes:
     return real[:i + 5] + struct.pack(">HH", h, w) + real[i + 9:]
 
 
-def _peak_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+def _peak_mb(reset: bool = False) -> float:
+    """This process's peak resident memory (VmHWM); ``reset`` first lowers it to the current RSS (so an
+    earlier test's peak cannot hide an allocation here)."""
+    if reset:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) / 1024 for line in fh if line.startswith("VmHWM:"))
 
 
 def test_images_claiming_65500_squared_are_refused_without_allocating(ds):
-    before = _peak_mb()
+    before = _peak_mb(reset=True)
     with pytest.raises(DecodeError, match="65500×65500"):
         decode_color(_png_claiming(65500, 65500), ".png")
     rgb = sample_paths(ds, "train", 1)["rgb"]
@@ -211,7 +216,7 @@ def _exr_window(data: bytes, w: int, h: int) -> bytes:
 def test_an_exr_data_window_of_10e6_squared_is_refused_before_reading_pixels(ds):
     exr = sample_paths(ds, "train", 2)["depth_exr"]
     exr.write_bytes(_exr_window(exr.read_bytes(), 10 ** 6, 10 ** 6))
-    before = _peak_mb()
+    before = _peak_mb(reset=True)
     with pytest.raises(DecodeError, match="1000000×1000000"):
         decode_exr(exr.read_bytes(), ("HO",))
     err = _sample_error(ds, 2)
@@ -233,7 +238,7 @@ class _Claims1e9:
 def test_pickled_arrays_that_lie_are_refused(ds):
     with pytest.raises(DecodeError, match="Python objects"):
         decode_pickle(pickle.dumps({"a": np.array([1, "x"], dtype=object)}), "t")
-    before = _peak_mb()
+    before = _peak_mb(reset=True)
     with pytest.raises(ValueError, match="buffer size does not match"):
         decode_pickle(pickle.dumps({"coords_3d": _Claims1e9()}, protocol=2), "t")
     assert _peak_mb() - before < 100  # 10⁹ float64 would be 8 GB
