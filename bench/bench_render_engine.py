@@ -127,6 +127,9 @@ def main(argv=None):
           f"device={args.device}, threads={args.threads or 'auto'}, cpus={os.cpu_count()}")
 
     t_import = time.perf_counter()
+    from render.scheduler import import_bpy
+
+    import_bpy(args.threads)  # as the renderer does: Blender's scheduler sized for --threads, no spare thread spinning
     from render.engine import BlenderEngine
     t_import = time.perf_counter() - t_import
 
