@@ -35,6 +35,10 @@ class UnsafePathError(OSError):
         super().__init__(f"{path}: {problem}")
 
 
+_LINK = ("{what}; links are not followed in a dataset (pass --follow-links, or follow_links=True, to read "
+         "through links)")
+
+
 def _kind(mode: int) -> str:
     return next((name for test, name in _KINDS if test(mode)), "not a regular file")
 
@@ -52,6 +56,7 @@ class Confined:
         self.root = Path(root)
         self.roots = (self.root, *(Path(r) for r in roots if r is not None))
         self.follow_links = bool(follow_links)
+        self._folders: set[str] = set()  # folders below a root found to be no link, as their paths
 
     def __repr__(self) -> str:
         return f"Confined({str(self.root)!r}, follow_links={self.follow_links})"
@@ -86,22 +91,39 @@ class Confined:
 
     def check(self, path: str | os.PathLike) -> os.stat_result:
         """Refuse ``path`` unless it is a regular file below a root with no link on the way (unless
-        links are followed); its ``stat``. Raises FileNotFoundError when it does not exist."""
-        path = Path(path)
-        base = self._base(path)
-        if not self.follow_links:
-            cur = base
-            for part in path.relative_to(base).parts:
-                cur = cur / part
-                st = os.lstat(cur)  # FileNotFoundError propagates: a missing file is not unsafe
-                if stat.S_ISLNK(st.st_mode):
-                    what = "is a symbolic link" if cur == path else f"passes through the symbolic link {cur}"
-                    raise UnsafePathError(path, f"{what}; links are not followed in a dataset (pass "
-                                                f"--follow-links, or follow_links=True, to read through links)")
-        st = os.stat(path)
+        links are followed); its ``stat``. Raises FileNotFoundError when it does not exist. Folders
+        found link-free are remembered (a dataset's files are checked once per folder, not per read)."""
+        name = os.fspath(path)
+        if self.follow_links:
+            self._base(Path(name))
+            st = os.stat(name)
+        elif os.path.dirname(name) in self._folders:  # the folder was walked: only the file is left
+            st = os.lstat(name)
+            if stat.S_ISLNK(st.st_mode):
+                raise UnsafePathError(name, _LINK.format(what="is a symbolic link"))
+        else:
+            st = self._walk(Path(name))
         if not stat.S_ISREG(st.st_mode):
-            raise UnsafePathError(path, f"is {_kind(st.st_mode)}, not a regular file; remove it from the dataset")
+            raise UnsafePathError(name, f"is {_kind(st.st_mode)}, not a regular file; remove it from the dataset")
         return st
+
+    def _walk(self, path: Path) -> os.stat_result:
+        """``lstat`` of every component of ``path`` below its root, refusing a link; the last one's."""
+        base = self._base(path)
+        cur, st = base, None
+        parts = path.relative_to(base).parts
+        for i, part in enumerate(parts):
+            cur = cur / part
+            last = i == len(parts) - 1
+            if not last and str(cur) in self._folders:
+                continue
+            st = os.lstat(cur)  # FileNotFoundError propagates: a missing file is not unsafe
+            if stat.S_ISLNK(st.st_mode):
+                what = "is a symbolic link" if cur == path else f"passes through the symbolic link {cur}"
+                raise UnsafePathError(path, _LINK.format(what=what))
+            if not last and stat.S_ISDIR(st.st_mode):
+                self._folders.add(str(cur))
+        return st if st is not None else os.stat(path)
 
     def is_file(self, path: str | os.PathLike) -> bool:
         """True for a file :meth:`read` would open; False when missing; UnsafePathError when unsafe."""
@@ -115,7 +137,7 @@ class Confined:
 
     def read(self, path: str | os.PathLike, max_bytes: int = DEFAULT_MAX_BYTES) -> bytes:
         """The bytes of ``path`` (see :meth:`check`), refused before reading when larger than ``max_bytes``."""
-        path = Path(path)
+        path = os.fspath(path)
         self.check(path)
         flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0) * (not self.follow_links)
         try:
