@@ -129,9 +129,7 @@ class Confined:
         """True for a file :meth:`read` would open; False when missing; UnsafePathError when unsafe."""
         try:
             self.check(path)
-        except FileNotFoundError:
-            return False
-        except NotADirectoryError:
+        except (FileNotFoundError, NotADirectoryError):
             return False
         return True
 

@@ -116,3 +116,38 @@ def test_seeded_corruptions_are_named_and_contained(rendered, planned, tmp_path)
     assert peak < MAX_RSS_MB, f"the reader's peak RSS {peak:.0f} MB; cases that raised it by > 50 MB: {grew}"
     assert set(ops) == {"bitflip", "truncate", "zero", "swap"}
     assert {"rgb", "segm", "depth", "depth_exr", "meta", "record", "card", "grasps"} <= set(kinds)
+
+
+def test_a_changed_number_that_still_parses_is_named(rendered, planned, tmp_path):
+    """What the random damage rarely hits: a number changed in a field nothing else cross-checks (a
+    record's timing, the card's Python version, a grasp's pose) still parses; each file's own
+    checksum names it."""
+    import shutil
+
+    from grasp_planner.grasp_file import GraspFileDamaged, read_grasp_file
+    from obman_gen.dataset.verify import verify_dataset
+
+    ds = tmp_path / "ds"
+    shutil.copytree(rendered, ds)
+    rec_path, card_path = ds / "shards" / "shard_0000.json", ds / "dataset_card.json"
+    rec = json.loads(rec_path.read_text())
+    rec["last_run"]["seconds"] += 1.0
+    rec_path.write_text(json.dumps(rec))
+    card = json.loads(card_path.read_text())
+    card["python"] = "2.7.18"
+    card_path.write_text(json.dumps(card))
+    problems = "\n".join(verify_dataset(ds).problems)
+    assert "shards/shard_0000.json: unreadable completion record (ValueError: its content does not match" in problems
+    assert f"{card_path}: its content does not match its content_sha256" in problems
+
+    groot = planned / "manifests" / "grasps"
+    src = sorted(groot.rglob("*.json"))[0]
+    oid = str(src.relative_to(groot).with_suffix(""))
+    dst = tmp_path / "grasps" / src.relative_to(groot)
+    dst.parent.mkdir(parents=True)
+    doc = json.loads(src.read_text())
+    assert doc["grasps"], src
+    doc["grasps"][0]["mano_pose"][5] += 1e-3
+    dst.write_text(json.dumps(doc))
+    with pytest.raises(GraspFileDamaged, match=f"{dst}.*content does not match its content_sha256"):
+        read_grasp_file(dst, oid)

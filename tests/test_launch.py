@@ -181,3 +181,19 @@ def test_gpu_asked_for_but_absent_is_a_clear_error(planned, tmp_path):
     with pytest.raises(LaunchError, match="no CUDA device"):
         launch(cfg, "render", "local", jobs=1, progress=False)
     assert not (tmp_path / "ds" / "train").exists()  # nothing rendered
+
+
+def test_a_dead_progress_queue_does_not_end_a_ray_launch():
+    """The progress queue is an actor of its own; when its process dies, the driver goes on
+    waiting for the tasks without progress events instead of raising RayActorError."""
+    ray = pytest.importorskip("ray")
+    from obman_gen.launch.ray_engine import RayEngine
+
+    class DeadQueue:
+        def qsize(self):
+            raise ray.exceptions.RayActorError()
+
+        def get_nowait_batch(self, n):
+            raise AssertionError("nothing is read from a dead queue")
+
+    RayEngine._drain(DeadQueue(), progress=None)

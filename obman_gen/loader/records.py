@@ -18,7 +18,7 @@ from collections import OrderedDict
 from pathlib import Path
 
 from obman_gen.checksums import seal_problem
-from obman_gen.confined import Confined
+from obman_gen.confined import DEFAULT_MAX_BYTES, Confined
 from obman_gen.dataset.decode import MAX_BYTES
 
 log = logging.getLogger(__name__)
@@ -66,9 +66,13 @@ class RecordedFiles(Confined):
             log.warning("%s: unreadable shard record (%s); its samples are read without checksums", path, exc)
             return None
 
+    def record_of(self, index: int) -> Path | None:
+        """The record of the shard holding sample ``index`` (None: no completed shard holds it)."""
+        return next((p for a, b, p in self.ranges if a <= index < b), None)
+
     def expected(self, index: int, key: str) -> str | None:
         """The recorded sha256 of sample ``index``'s file ``key`` ('meta', 'rgb', ...), None if unrecorded."""
-        rec_path = next((p for a, b, p in self.ranges if a <= index < b), None)
+        rec_path = self.record_of(index)
         if rec_path is None:
             return None
         rec = self._cache.get(rec_path)
@@ -85,14 +89,14 @@ class RecordedFiles(Confined):
             sha = ((rec.get("file_sha256") or {}).get(str(index)) or {}).get(key)
         return sha if isinstance(sha, str) else None
 
-    def read(self, path: str | os.PathLike, max_bytes: int = MAX_BYTES["object"]) -> bytes:
+    def read(self, path: str | os.PathLike, max_bytes: int = DEFAULT_MAX_BYTES) -> bytes:
         data = super().read(path, max_bytes)
         path = Path(path)
         m = _SAMPLE_FILE.match(path.name)
         if m and path.parent.parent == self.split_dir:
             want = self.expected(int(m.group(1)), path.parent.name)
             if want is not None and hashlib.sha256(data).hexdigest() != want:
-                rec = next(p for a, b, p in self.ranges if a <= int(m.group(1)) < b)
+                rec = self.record_of(int(m.group(1)))
                 raise ChangedFileError(path, f"changed since its shard completed (its sha256 is not the one "
                                              f"{rec.relative_to(self.root)} records): the file is damaged; render "
                                              f"the shard again or get the dataset again")
